@@ -1,0 +1,107 @@
+"""MSMCalculator: the two-pass dispersive spring model as an ASE calculator.
+
+Forces come from ``forces.compiled_kernel`` (Section 3).  They are conservative only
+for D = 0 or where k L0^2 is the same for all springs of each node; otherwise the
+reported energy is a diagnostic, not a potential (see ``ase_msm.forces``), and an
+optimizer that line-searches on it can stall.  Use FIRE, an LBFGS/BFGS without line
+search, or ``ase_msm.solve.MSMNewton``.
+"""
+import numpy as np
+from ase.calculators.calculator import Calculator, all_changes
+
+from .forces import SpringArrays, compiled_kernel, energy, spring_virials
+
+
+class SpringCollapseError(ValueError):
+    """A spring shrank below the allowed fraction of its rest length."""
+
+
+class MSMCalculator(Calculator):
+    """ASE calculator for a mass-spring network.
+
+    Parameters: ``springs`` (SpringTable), the dispersion from ``material`` (a
+    Material) or ``D`` directly; ``volume`` for the stress (default: the cell volume);
+    ``min_length_ratio``: a spring shorter than this fraction of its rest length
+    raises SpringCollapseError.
+
+    Properties: energy (= free_energy), forces, stress (virial over the volume, ASE
+    sign: tension positive, Voigt xx yy zz yz xz xy) and stresses (each spring's
+    virial split half to each node, over the same volume, so they sum to stress).
+    Stress work is done only when stress or stresses is asked for.
+    """
+
+    implemented_properties = ["energy", "free_energy", "forces", "stress", "stresses"]
+    nolabel = True
+
+    def __init__(self, springs, material=None, D=None, volume=None, min_length_ratio=1e-6, **kwargs):
+        super().__init__(**kwargs)
+        if (material is None) == (D is None):
+            raise ValueError("give exactly one of material= or D=")
+        if D is None:
+            D = material.D
+        D = float(D)
+        if not (-0.5 < D < 1.0):
+            raise ValueError(f"D={D!r} is outside the open interval (-0.5, 1.0)")
+        if volume is not None and not (np.isfinite(volume) and volume > 0):
+            raise ValueError(f"volume={volume!r} must be a finite positive number")
+        self.springs = springs
+        self.material = material
+        self.volume = volume
+        self.min_length_ratio = float(min_length_ratio)
+        self.arrays = SpringArrays(springs, D)
+
+    @property
+    def D(self):
+        return self.arrays.D
+
+    def _positions(self, atoms):
+        positions = np.asarray(atoms.positions, dtype=np.float64)
+        if len(positions) != self.springs.n_nodes:
+            raise ValueError(f"atoms has {len(positions)} nodes but the spring table is for {self.springs.n_nodes}")
+        bad = ~np.isfinite(positions).all(axis=1)
+        if bad.any():
+            n = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"node {n} has a non-finite position {positions[n].tolist()}")
+        return positions
+
+    def _volume(self, atoms):
+        if self.volume is not None:
+            return float(self.volume)
+        volume = abs(float(np.linalg.det(atoms.cell.array)))
+        if not volume > 0:
+            raise ValueError("stress needs a volume: the atoms' cell is degenerate; set the cell or pass volume=")
+        return volume
+
+    def calculate(self, atoms=None, properties=("energy",), system_changes=all_changes):
+        super().calculate(atoms, properties, system_changes)
+        positions = self._positions(self.atoms)
+        forces, S_p, L_p, J_n, n_collapsed = compiled_kernel(positions, self.arrays, self.min_length_ratio)
+        if n_collapsed:
+            p = int(np.argmin(L_p / self.arrays.L0_p))
+            raise SpringCollapseError(
+                f"spring {p} (nodes {tuple(self.springs.pairs_p2[p].tolist())}) has length {L_p[p]:.3g}, "
+                f"{L_p[p] / self.arrays.L0_p[p]:.3g} of its rest length; below min_length_ratio={self.min_length_ratio}")
+        self._tensions = (positions.copy(), S_p, L_p)
+        e = energy(self.arrays, L_p, J_n)
+        self.results.update(energy=e, free_energy=e, forces=forces)
+        if "stress" in properties or "stresses" in properties:
+            virial_p6 = spring_virials(positions, self.arrays, S_p, L_p)
+            volume = self._volume(self.atoms)
+            self.results["stress"] = virial_p6.sum(axis=0) / volume
+            if "stresses" in properties:
+                n = self.springs.n_nodes
+                half = 0.5 * virial_p6 / volume
+                self.results["stresses"] = np.stack(
+                    [np.bincount(self.arrays.a_p, half[:, c], n) + np.bincount(self.arrays.b_p, half[:, c], n)
+                     for c in range(6)], axis=1)
+
+    def spring_tensions(self, atoms):
+        """Scalar spring forces S_p and lengths L_p at ``atoms`` (negative S: the spring pulls)."""
+        self.get_property("forces", atoms)
+        return self._tensions[1], self._tensions[2]
+
+    def region_stress(self, atoms, select_p, volume):
+        """Virial stress (Voigt, ASE sign) of the springs ``select_p`` over ``volume``."""
+        S_p, L_p = self.spring_tensions(atoms)
+        virial_p6 = spring_virials(self._tensions[0], self.arrays, S_p, L_p)
+        return virial_p6[select_p].sum(axis=0) / float(volume)

@@ -1,0 +1,111 @@
+"""Elastic constants of the dispersive mass-spring model (Kot 2021, Eqs 5-13, N = 3).
+
+A material is the pair (C, D): C the total interaction modulus, D the dispersion
+fraction in (-0.5, 1).  The usual constants follow from them:
+
+    mu  = C (1 - |D|)                              (Eq. 9)
+    lam = C [(1 + 2/N) D - |D| + 1]                (Eq. 10, bracket restored)
+    K   = C (1 + 2/N) (D - |D| + 1)                (Eq. 11)
+    nu  = lam / (2 (lam + mu))                     (Eq. 12)
+    E   = 2 mu (N lam + 2 mu) / ((N - 1) lam + 2 mu)   (Eq. 13)
+
+nu = 0.25 <-> D = 0 (plain springs), nu = 0 <-> D = -3/8; nu -> 0.5 (D -> 1) and
+nu -> -1 (D -> -0.5) are unstable limits and are excluded.
+"""
+from dataclasses import dataclass
+import math
+
+NU_RANGE = (-1.0, 0.5)
+D_RANGE = (-0.5, 1.0)
+
+
+def _check_open(name, value, bounds):
+    value = float(value)
+    lo, hi = bounds
+    if not (lo < value < hi):
+        raise ValueError(f"{name}={value!r} is outside the open interval ({lo}, {hi})")
+    return value
+
+
+def _check_positive(name, value):
+    value = float(value)
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{name}={value!r} must be a finite positive number")
+    return value
+
+
+def dispersion_from_poisson(nu):
+    """D for a Poisson ratio nu: Eq. 12 solved for D on each sign branch."""
+    nu = _check_open("nu", nu, NU_RANGE)
+    if nu >= 0.25:
+        return 3.0 * (4.0 * nu - 1.0) / (2.0 * (1.0 + nu))
+    return 3.0 * (4.0 * nu - 1.0) / (8.0 - 22.0 * nu)
+
+
+def _bulk_factor(D):
+    """K / C = (5/3)(1 + D - |D|), Eq. 11."""
+    return 5.0 / 3.0 * (1.0 + D - abs(D))
+
+
+@dataclass(frozen=True)
+class Material:
+    """An isotropic MSM material, stored as (C, D); build it from any common pair.
+
+    ``Material(K=100, nu=0.25)``, ``Material.from_E_nu(E, nu)``,
+    ``Material.from_C_D(C, D)``.  Units: C, K, E, mu, lam in eV/Å^3 (k0/a0).
+    """
+
+    C: float
+    D: float
+
+    def __init__(self, K=None, nu=None, *, C=None, D=None):
+        if C is not None or D is not None:
+            if K is not None or nu is not None or C is None or D is None:
+                raise ValueError("give either (K, nu) or (C, D), not a mix")
+            D = _check_open("D", D, D_RANGE)
+            C = _check_positive("C", C)
+        else:
+            if K is None or nu is None:
+                raise ValueError("Material needs K and nu (or C and D)")
+            K = _check_positive("K", K)
+            D = dispersion_from_poisson(nu)
+            C = K / _bulk_factor(D)
+        object.__setattr__(self, "C", C)
+        object.__setattr__(self, "D", D)
+
+    @classmethod
+    def from_C_D(cls, C, D):
+        return cls(C=C, D=D)
+
+    @classmethod
+    def from_E_nu(cls, E, nu):
+        """E = 3K(1 - 2 nu), so K = E / (3 (1 - 2 nu))."""
+        E = _check_positive("E", E)
+        nu = _check_open("nu", nu, NU_RANGE)
+        return cls(K=E / (3.0 * (1.0 - 2.0 * nu)), nu=nu)
+
+    @property
+    def mu(self):
+        """Shear modulus, Eq. 9."""
+        return self.C * (1.0 - abs(self.D))
+
+    @property
+    def lam(self):
+        """First Lamé parameter, Eq. 10."""
+        return self.C * (5.0 / 3.0 * self.D - abs(self.D) + 1.0)
+
+    @property
+    def K(self):
+        """Bulk modulus, Eq. 11."""
+        return self.C * _bulk_factor(self.D)
+
+    @property
+    def nu(self):
+        """Poisson ratio, Eq. 12."""
+        return self.lam / (2.0 * (self.lam + self.mu))
+
+    @property
+    def E(self):
+        """Young's modulus, Eq. 13."""
+        lam, mu = self.lam, self.mu
+        return 2.0 * mu * (3.0 * lam + 2.0 * mu) / (2.0 * lam + 2.0 * mu)

@@ -1,0 +1,116 @@
+"""The spring table: which nodes a spring joins, its stiffness k and rest length L0.
+
+The table is the one place where stiffness lives; tuning returns new tables and never
+edits one in place (the arrays are read-only).
+"""
+import numpy as np
+
+RULES = ("k", "kL")
+
+
+def _frozen(array):
+    array = np.array(array)  # a private copy: the caller's array stays theirs
+    array.setflags(write=False)
+    return array
+
+
+def _first_bad(mask):
+    return int(np.flatnonzero(mask)[0])
+
+
+class SpringTable:
+    """Springs p = 0..P-1 between nodes ``pairs_p2[p] = (a, b)``.
+
+    ``stiffness_p`` in eV/Å^2 and ``rest_length_p`` in Å.  Validated on construction;
+    each violation raises ValueError naming the offending spring.
+    """
+
+    def __init__(self, pairs, stiffness, rest_length, n_nodes=None):
+        pairs = np.asarray(pairs)
+        if pairs.ndim != 2 or pairs.shape[1] != 2:
+            raise ValueError(f"pairs must have shape (P, 2), got {pairs.shape}")
+        if pairs.size and not np.issubdtype(pairs.dtype, np.integer):
+            raise ValueError(f"pairs must hold integer node indices, got dtype {pairs.dtype}")
+        pairs = pairs.astype(np.int64)
+        n_springs = len(pairs)
+        stiffness = np.broadcast_to(np.asarray(stiffness, dtype=np.float64), (n_springs,))
+        rest_length = np.asarray(rest_length, dtype=np.float64)
+        if rest_length.shape != (n_springs,):
+            raise ValueError(f"rest_length must have shape ({n_springs},), got {rest_length.shape}")
+        if n_nodes is None:
+            n_nodes = int(pairs.max()) + 1 if n_springs else 0
+        n_nodes = int(n_nodes)
+        if n_springs:
+            bad = (pairs < 0) | (pairs >= n_nodes)
+            if bad.any():
+                p = _first_bad(bad.any(axis=1))
+                raise ValueError(f"spring {p} joins nodes {tuple(pairs[p].tolist())}: index out of range [0, {n_nodes})")
+            self_p = pairs[:, 0] == pairs[:, 1]
+            if self_p.any():
+                p = _first_bad(self_p)
+                raise ValueError(f"spring {p} joins node {int(pairs[p, 0])} to itself")
+            key = np.sort(pairs, axis=1)
+            order = np.lexsort((key[:, 1], key[:, 0]))
+            same = np.all(key[order[1:]] == key[order[:-1]], axis=1)
+            if same.any():
+                i = _first_bad(same)
+                p, q = sorted((int(order[i]), int(order[i + 1])))
+                raise ValueError(f"springs {p} and {q} both join nodes {tuple(key[order[i]].tolist())}")
+            bad_k = ~(np.isfinite(stiffness) & (stiffness >= 0))
+            if bad_k.any():
+                p = _first_bad(bad_k)
+                raise ValueError(f"spring {p} has stiffness {float(stiffness[p])!r}; it must be finite and >= 0")
+            bad_l = ~(np.isfinite(rest_length) & (rest_length > 0))
+            if bad_l.any():
+                p = _first_bad(bad_l)
+                raise ValueError(f"spring {p} has rest length {float(rest_length[p])!r}; it must be finite and > 0")
+        self.pairs_p2 = _frozen(pairs)
+        self.stiffness_p = _frozen(stiffness)
+        self.rest_length_p = _frozen(rest_length)
+        self.n_nodes = n_nodes
+
+    def __len__(self):
+        return len(self.pairs_p2)
+
+    def __repr__(self):
+        return f"SpringTable({len(self)} springs, {self.n_nodes} nodes)"
+
+    @property
+    def degree_n(self):
+        """Number of springs attached to each node (b_n in Section 3)."""
+        return np.bincount(self.pairs_p2.ravel(), minlength=self.n_nodes)
+
+    def replace(self, stiffness=None, rest_length=None):
+        """A new, validated table with other stiffnesses or rest lengths."""
+        return SpringTable(
+            self.pairs_p2,
+            self.stiffness_p if stiffness is None else stiffness,
+            self.rest_length_p if rest_length is None else rest_length,
+            n_nodes=self.n_nodes,
+        )
+
+    def with_stiffness(self, material, rule="k", volume=None, select_p=None):
+        """Stiffness from Eq. 15, (5/3) C = (1/(9V)) sum_p k_p L_p^2.
+
+        ``rule="k"``: one k for all springs; ``rule="kL"``: k_p L_p constant.
+        The sum runs over the springs ``select_p`` (a bool mask, default all) that
+        fill the volume ``volume``; see ``Network.with_stiffness`` for the choice.
+        """
+        if rule not in RULES:
+            raise ValueError(f"rule={rule!r}; choose one of {RULES}")
+        volume = float(volume) if volume is not None else np.nan
+        if not (np.isfinite(volume) and volume > 0):
+            raise ValueError(f"volume={volume!r} must be a finite positive number")
+        lengths = self.rest_length_p if select_p is None else self.rest_length_p[select_p]
+        if len(lengths) == 0:
+            raise ValueError("no springs selected for Eq. 15")
+        target = 15.0 * volume * material.C  # = sum k L^2
+        if rule == "k":
+            stiffness = np.full(len(self), target / np.sum(lengths**2))
+        else:
+            stiffness = target / np.sum(lengths) / self.rest_length_p
+        return self.replace(stiffness=stiffness)
+
+    def save_arrays(self):
+        return {"pairs": self.pairs_p2, "stiffness": self.stiffness_p,
+                "rest_length": self.rest_length_p}

@@ -1,0 +1,27 @@
+import numpy as np
+import pytest
+
+from ase_msm import Material, cubic_lattice_network, random_network
+
+
+@pytest.fixture(scope="session")
+def small_random():
+    """A 3^3 random network (~190 nodes): small enough for finite differences."""
+    return random_network(box=(3.0, 3.0, 3.0), min_dist=0.46, cutoff=0.885, seed=7)
+
+
+@pytest.fixture(scope="session")
+def paper_cube():
+    return random_network(seed=1)
+
+
+@pytest.fixture(scope="session")
+def lattice():
+    return cubic_lattice_network((6, 6, 6), spacing=0.5)
+
+
+def jiggle(positions, scale, seed=0):
+    return positions + np.random.default_rng(seed).normal(scale=scale, size=positions.shape)
+
+
+MATERIALS = [Material(K=100.0, nu=nu) for nu in (0.25, 0.0, 0.4, -0.5, 0.49)]

@@ -1,0 +1,154 @@
+"""Physics of the two-pass kernel and the calculator (Section 3, DESIGN section 2)."""
+import numpy as np
+import pytest
+from matscipy.numerical import numerical_forces, numerical_hessian, numerical_stress
+
+from ase_msm import Material, MSMCalculator, SpringCollapseError
+from ase_msm.forces import SpringArrays, compiled_kernel, reference_kernel
+from ase_msm.scenes import expand, uniform_expansion_theory
+
+from conftest import MATERIALS, jiggle
+
+D_VALUES = [0.0, -0.375, -0.49, 0.3, 0.9]
+
+
+def free_atoms(network, springs, material=None, D=None, strain=0.01, noise=0.01, seed=0):
+    atoms = network.atoms
+    atoms.set_constraint()
+    atoms.calc = MSMCalculator(springs, material=material, D=D)
+    expand(atoms, strain)
+    atoms.positions = jiggle(atoms.positions, noise, seed)
+    return atoms
+
+
+def uniform_kl2(network, c=2.0):
+    """k L0^2 the same for every spring: the forces are conservative for any D."""
+    return network.springs.replace(stiffness=c / network.springs.rest_length_p**2)
+
+
+@pytest.mark.parametrize("D", D_VALUES)
+def test_net_force_and_torque_vanish(small_random, D):
+    atoms = free_atoms(small_random, small_random.springs.replace(stiffness=3.0), D=D, noise=0.05)
+    f = atoms.get_forces()
+    scale = np.abs(f).max()
+    assert scale > 1e-2
+    assert np.abs(f.sum(axis=0)).max() < 1e-12 * scale * len(f)
+    torque = np.cross(atoms.positions - atoms.positions.mean(axis=0), f).sum(axis=0)
+    assert np.abs(torque).max() < 1e-12 * scale * len(f)
+
+
+@pytest.mark.parametrize("D", D_VALUES)
+def test_compiled_matches_reference(paper_cube, D):
+    springs = paper_cube.with_stiffness(Material(K=100.0, nu=0.25), "kL")
+    arrays = SpringArrays(springs, D)
+    x = jiggle(paper_cube.positions * 1.01, 0.02)
+    fast, ref = compiled_kernel(x, arrays, 0.5), reference_kernel(x, arrays, 0.5)
+    for name, a, b in zip(["forces", "S", "L", "J"], fast[:4], ref[:4]):
+        assert np.abs(a - b).max() <= 1e-12 * np.abs(b).max(), name
+    assert fast[4] == ref[4] == 0
+
+
+def test_d0_forces_are_energy_gradient(small_random):
+    atoms = free_atoms(small_random, small_random.springs.replace(stiffness=5.0), D=0.0)
+    f = atoms.get_forces()
+    assert np.abs(f - numerical_forces(atoms, d=1e-6)).max() < 1e-7 * np.abs(f).max()
+
+
+@pytest.mark.parametrize("D", [-0.45, -0.375, 0.3, 0.9])
+def test_uniform_kl2_forces_are_energy_gradient(small_random, D):
+    atoms = free_atoms(small_random, uniform_kl2(small_random), D=D)
+    f = atoms.get_forces()
+    assert np.abs(f - numerical_forces(atoms, d=1e-6)).max() < 1e-7 * np.abs(f).max()
+
+
+def test_lattice_uniform_kl2_forces_are_energy_gradient(lattice):
+    atoms = free_atoms(lattice, uniform_kl2(lattice), D=0.5, noise=0.02)
+    f = atoms.get_forces()
+    assert np.abs(f - numerical_forces(atoms, d=1e-6)).max() < 1e-7 * np.abs(f).max()
+
+
+def asymmetry(atoms):
+    H = numerical_hessian(atoms, d=1e-6).toarray()
+    return np.linalg.norm(H - H.T) / np.linalg.norm(H)
+
+
+def test_dispersive_forces_are_not_conservative(small_random):
+    """k constant and D != 0: the force Jacobian is measurably non-symmetric (documented)."""
+    springs = small_random.springs.replace(stiffness=3.0)
+    assert asymmetry(free_atoms(small_random, springs, D=0.0)) < 1e-6
+    assert asymmetry(free_atoms(small_random, uniform_kl2(small_random), D=0.5)) < 1e-6
+    assert asymmetry(free_atoms(small_random, springs, D=0.5)) > 1e-2
+
+
+@pytest.mark.parametrize("D", [0.0, -0.375, 0.6])
+def test_virial_is_strain_derivative_of_energy(small_random, D):
+    springs = small_random.springs.replace(stiffness=4.0) if D == 0 else uniform_kl2(small_random)
+    atoms = free_atoms(small_random, springs, D=D)
+    stress = atoms.get_stress()
+    assert np.abs(stress - numerical_stress(atoms, d=1e-6)).max() < 1e-6 * np.abs(stress).max()
+    assert np.allclose(atoms.get_stresses().sum(axis=0), stress, rtol=0, atol=1e-13 * np.abs(stress).max())
+
+
+@pytest.mark.parametrize("material", MATERIALS, ids=lambda m: f"nu={m.nu:.2f}")
+@pytest.mark.parametrize("rule", ["k", "kL"])
+def test_lattice_uniform_expansion_is_exact(lattice, material, rule):
+    """sigma = 3 K eps (1 + eps) / (1 + eps)^3, isotropic, for Eq. 15 over the whole body."""
+    springs = lattice.with_stiffness(material, rule, density="body")
+    atoms = lattice.atoms
+    atoms.calc = MSMCalculator(springs, material=material)
+    strain = 0.01
+    expand(atoms, strain)
+    stress = atoms.get_stress()
+    expected = uniform_expansion_theory(material, strain)
+    assert np.abs(stress[:3] / expected - 1).max() < 1e-10
+    assert np.abs(stress[3:]).max() < 1e-10 * expected
+
+
+def test_only_requested_properties(small_random):
+    atoms = free_atoms(small_random, small_random.springs, D=0.2)
+    atoms.get_forces()
+    assert "stress" not in atoms.calc.results and "stresses" not in atoms.calc.results
+    atoms.get_stress()
+    assert "stress" in atoms.calc.results
+
+
+def test_energy_is_reported_for_d0(small_random):
+    atoms = free_atoms(small_random, small_random.springs.replace(stiffness=2.0), D=0.0, noise=0.0)
+    L0 = small_random.springs.rest_length_p
+    assert atoms.get_potential_energy() == pytest.approx(0.5 * 2.0 * np.sum((0.01 * L0) ** 2), rel=1e-9)
+
+
+def test_calculator_rejects_bad_input(small_random):
+    springs = small_random.springs
+    with pytest.raises(ValueError, match="exactly one of material= or D="):
+        MSMCalculator(springs)
+    with pytest.raises(ValueError, match="exactly one"):
+        MSMCalculator(springs, material=Material(K=1, nu=0.2), D=0.1)
+    with pytest.raises(ValueError, match=r"D=1.0 is outside"):
+        MSMCalculator(springs, D=1.0)
+    with pytest.raises(ValueError, match="volume=-2"):
+        MSMCalculator(springs, D=0.0, volume=-2)
+    atoms = free_atoms(small_random, springs, D=0.0)
+    for bad in (np.nan, np.inf):
+        atoms.positions[3, 2] = bad
+        with pytest.raises(ValueError, match="node 3 has a non-finite position"):
+            atoms.get_forces()
+    with pytest.raises(ValueError, match="atoms has 5 nodes but the spring table is for"):
+        MSMCalculator(springs, D=0.0).get_forces(small_random.atoms[:5])
+
+
+def test_collapsed_spring_raises(small_random):
+    atoms = free_atoms(small_random, small_random.springs, D=0.0, noise=0.0)
+    a, b = small_random.springs.pairs_p2[0]
+    atoms.positions[b] = atoms.positions[a] + 1e-9
+    with pytest.raises(SpringCollapseError, match="spring 0"):
+        atoms.get_forces()
+
+
+def test_float32_positions_are_promoted(small_random):
+    atoms = free_atoms(small_random, small_random.springs, D=0.3)
+    f64 = atoms.get_forces()
+    arrays = SpringArrays(small_random.springs, 0.3)
+    f32 = compiled_kernel(atoms.positions.astype(np.float32), arrays)[0]
+    assert f32.dtype == np.float64
+    assert np.abs(f32 - f64).max() < 1e-4 * np.abs(f64).max()
