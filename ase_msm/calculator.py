@@ -10,6 +10,7 @@ import numpy as np
 from ase.calculators.calculator import Calculator, all_changes
 
 from .forces import SpringArrays, compiled_kernel, energy, spring_virials
+from .jacobian import Linearisation
 
 
 class SpringCollapseError(ValueError):
@@ -105,3 +106,18 @@ class MSMCalculator(Calculator):
         S_p, L_p = self.spring_tensions(atoms)
         virial_p6 = spring_virials(self._tensions[0], self.arrays, S_p, L_p)
         return virial_p6[select_p].sum(axis=0) / float(volume)
+
+    def get_hessian(self, atoms, format="sparse"):
+        """The force Jacobian H = -df/dx at ``atoms`` (3N x 3N), matscipy's ``get_hessian`` layout.
+
+        H[3i + c, 3j + d] = -d f_ic / d x_jd, so f(x + v) ~ f(x) - H v.  Symmetric (the
+        Hessian of the energy) for D = 0 or k L0^2 uniform per node; otherwise not,
+        and matscipy.numerical.numerical_hessian returns its transpose (rows: the
+        displaced coordinate).  Constraints are ignored.  ``format``: "sparse" (scipy
+        CSR) or "dense" (numpy array).  See ``ase_msm.jacobian``.
+        """
+        if format not in ("sparse", "dense"):
+            raise ValueError(f"format={format!r}; choose 'sparse' or 'dense'")
+        S_p, L_p = self.spring_tensions(atoms)
+        H = Linearisation(self._tensions[0], self.arrays, S_p, L_p).hessian()
+        return H if format == "sparse" else H.toarray()

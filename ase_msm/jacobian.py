@@ -1,0 +1,167 @@
+"""The Jacobian of the two-pass forces (Section 3): explicit sparse and matrix-free.
+
+H = -df/dx (3N x 3N, H[3i + c, 3j + d] = -d f_ic / d x_jd, so f(x + v) ~ f(x) - H v),
+the Hessian of the energy where the forces are conservative.  Per spring p (a -> b)
+with unit vector u_p, c_p = S_p / L_p and d(dL) = B v (row p of B: -u_p at a, +u_p at b):
+
+    H = B^T [(1-|D|) K + 0.5 D diag(1/L0) E W E^T diag(k L0)] B - G
+
+E the P x N incidence (1 at a and b), W = diag(1/b_n), K = diag(k_p), and G the
+geometric term sum_p c_p (I - u_p u_p^T) on blocks (a, a), (b, b), minus it on
+(a, b), (b, a).  The dispersive part couples springs that share a node, so its
+explicit product fills in two-hop neighbours: ``Linearisation.matvec`` applies H
+without forming it, in two passes like the force kernel.  H is symmetric for D = 0
+or k L0^2 uniform per node, and non-symmetric otherwise.
+"""
+import numba
+import numpy as np
+import scipy.sparse as sp
+
+
+@numba.njit(cache=True)
+def hessian_product(v_n3, a_p, b_p, u_p3, c_p, kd_p, kl_p, inv_L0_p, inv_degree_n, dispersive, out_n3, dJ_n):
+    """out_n3 = H v_n3 (compiled; ``Linearisation.args()`` gives the arrays, dJ_n is scratch)."""
+    out_n3[:] = 0.0
+    dJ_n[:] = 0.0
+    for p in range(a_p.size):  # pass 1: direct and geometric parts, dJ_n
+        a, b = a_p[p], b_p[p]
+        d0 = v_n3[b, 0] - v_n3[a, 0]
+        d1 = v_n3[b, 1] - v_n3[a, 1]
+        d2 = v_n3[b, 2] - v_n3[a, 2]
+        e = u_p3[p, 0] * d0 + u_p3[p, 1] * d1 + u_p3[p, 2] * d2
+        if dispersive:
+            j = kl_p[p] * e
+            dJ_n[a] += j
+            dJ_n[b] += j
+        g = (kd_p[p] + c_p[p]) * e
+        h0 = g * u_p3[p, 0] - c_p[p] * d0
+        h1 = g * u_p3[p, 1] - c_p[p] * d1
+        h2 = g * u_p3[p, 2] - c_p[p] * d2
+        out_n3[a, 0] -= h0
+        out_n3[a, 1] -= h1
+        out_n3[a, 2] -= h2
+        out_n3[b, 0] += h0
+        out_n3[b, 1] += h1
+        out_n3[b, 2] += h2
+    if dispersive:
+        for p in range(a_p.size):  # pass 2: the redistributed change of J
+            a, b = a_p[p], b_p[p]
+            g = (dJ_n[a] * inv_degree_n[a] + dJ_n[b] * inv_degree_n[b]) * inv_L0_p[p]
+            for c in range(3):
+                out_n3[a, c] -= g * u_p3[p, c]
+                out_n3[b, c] += g * u_p3[p, c]
+
+
+@numba.njit(cache=True)
+def _node_blocks(a_p, b_p, u_p3, c_p, kd_p, kl_p, inv_L0_p, inv_degree_n, dispersive, out_n33, g_n3, h_n3):
+    out_n33[:] = 0.0
+    g_n3[:] = 0.0
+    h_n3[:] = 0.0
+    for p in range(a_p.size):
+        a, b = a_p[p], b_p[p]
+        # at a the other node is b and vice versa (0.5 D k_p w_m u u^T, see block_diagonal)
+        ka = kd_p[p] + c_p[p] + (kl_p[p] * inv_L0_p[p] * inv_degree_n[b] if dispersive else 0.0)
+        kb = kd_p[p] + c_p[p] + (kl_p[p] * inv_L0_p[p] * inv_degree_n[a] if dispersive else 0.0)
+        for i in range(3):
+            out_n33[a, i, i] -= c_p[p]
+            out_n33[b, i, i] -= c_p[p]
+            for j in range(3):
+                uu = u_p3[p, i] * u_p3[p, j]
+                out_n33[a, i, j] += ka * uu
+                out_n33[b, i, j] += kb * uu
+            if dispersive:
+                g = u_p3[p, i] * inv_L0_p[p]
+                h = u_p3[p, i] * kl_p[p]
+                g_n3[a, i] -= g
+                g_n3[b, i] += g
+                h_n3[a, i] -= h
+                h_n3[b, i] += h
+    if dispersive:
+        for n in range(out_n33.shape[0]):
+            for i in range(3):
+                for j in range(3):
+                    out_n33[n, i, j] += inv_degree_n[n] * g_n3[n, i] * h_n3[n, j]
+
+
+@numba.njit(cache=True)
+def _unit_vectors(x_n3, a_p, b_p, L_p, out_p3):
+    for p in range(a_p.size):
+        for c in range(3):
+            out_p3[p, c] = (x_n3[b_p[p], c] - x_n3[a_p[p], c]) / L_p[p]
+
+
+class Linearisation:
+    """H = -df/dx of the two-pass forces at one configuration.
+
+    Built from the positions and the kernel's tensions S_p and lengths L_p there
+    (``forces.compiled_kernel``); ``arrays`` is the kernel's ``SpringArrays``.
+    ``select_p`` (bool mask) keeps only some springs: H stays exact in the rows and
+    columns of every node all of whose springs are kept (drop springs between fixed
+    nodes to save work; the degrees b_n remain those of the whole table).
+    """
+
+    def __init__(self, positions_n3, arrays, S_p, L_p, select_p=None):
+        x_n3 = np.ascontiguousarray(positions_n3, dtype=np.float64)
+        keep = slice(None) if select_p is None else np.flatnonzero(select_p)
+        self.D, self.n_nodes, self.inv_degree_n = arrays.D, arrays.n_nodes, arrays.inv_degree_n
+        self.a_p, self.b_p = arrays.a_p[keep], arrays.b_p[keep]
+        self.inv_L0_p = arrays.inv_L0_p[keep]
+        L_p = np.asarray(L_p)[keep]
+        self.u_p3 = np.empty((len(L_p), 3))
+        _unit_vectors(x_n3, self.a_p, self.b_p, L_p, self.u_p3)
+        self.c_p = np.asarray(S_p)[keep] / L_p
+        self.kd_p = (1.0 - abs(arrays.D)) * arrays.k_p[keep]
+        self.kl_p = 0.5 * arrays.D * arrays.k_p[keep] * arrays.L0_p[keep]
+        self._dJ_n = np.empty(self.n_nodes)
+
+    def args(self):
+        """The arrays ``hessian_product`` reads after v_n3, for compiled callers."""
+        return (self.a_p, self.b_p, self.u_p3, self.c_p, self.kd_p, self.kl_p, self.inv_L0_p,
+                self.inv_degree_n, self.D != 0.0)
+
+    def matvec(self, v_n3):
+        """H v for displacements v_n3 (N, 3); returns (N, 3)."""
+        v_n3 = np.ascontiguousarray(v_n3, dtype=np.float64).reshape(self.n_nodes, 3)
+        out_n3 = np.empty_like(v_n3)
+        hessian_product(v_n3, *self.args(), out_n3, self._dJ_n)
+        return out_n3
+
+    def block_diagonal(self):
+        """The node blocks H_nn (N, 3, 3), dispersive part included.
+
+        Per spring: (k_p(1-|D|) + c_p) u u^T - c_p I on both nodes, plus the
+        dispersive part 0.5 D k_p w_m u_p u_p^T (m the other node, w = 1/b) and, per
+        node, w_n g_n h_n^T with g_n, h_n the sums of -+u_p / L0_p and -+0.5 D k_p L0_p u_p
+        over its springs (minus at a, plus at b).
+        """
+        n = self.n_nodes
+        out_n33 = np.empty((n, 3, 3))
+        _node_blocks(*self.args(), out_n33, np.empty((n, 3)), np.empty((n, 3)))
+        return out_n33
+
+    def direction_tensors(self):
+        """sum_p u_p u_p^T over each node's springs (N, 3, 3): the directions its springs hold."""
+        n, P = self.n_nodes, len(self.a_p)
+        out_n33 = np.empty((n, 3, 3))
+        _node_blocks(self.a_p, self.b_p, self.u_p3, np.zeros(P), np.ones(P), self.kl_p, self.inv_L0_p,
+                     self.inv_degree_n, False, out_n33, np.empty((n, 3)), np.empty((n, 3)))
+        return out_n33
+
+    def hessian(self):
+        """The explicit sparse H (3N x 3N CSR); the dispersive part fills in two-hop neighbours."""
+        n, P = self.n_nodes, len(self.a_p)
+        spring = np.repeat(np.arange(P), 6)
+        cols_p6 = np.concatenate([3 * self.a_p[:, None] + np.arange(3), 3 * self.b_p[:, None] + np.arange(3)], axis=1)
+        B = sp.csr_matrix((np.concatenate([-self.u_p3, self.u_p3], axis=1).ravel(), (spring, cols_p6.ravel())),
+                          shape=(P, 3 * n))
+        H = B.T @ sp.diags(self.kd_p + self.c_p) @ B  # axial part plus c u u^T of the geometric term
+        ia, ib = cols_p6[:, :3].ravel(), cols_p6[:, 3:].ravel()
+        c3 = np.repeat(self.c_p, 3)
+        H = H - sp.csr_matrix((np.concatenate([c3, c3, -c3, -c3]), (np.concatenate([ia, ib, ia, ib]),
+                                                                   np.concatenate([ia, ib, ib, ia]))), shape=H.shape)
+        if self.D != 0.0:
+            E = sp.csr_matrix((np.ones(2 * P), (np.repeat(np.arange(P), 2), np.stack([self.a_p, self.b_p], 1).ravel())),
+                              shape=(P, n))
+            U = B.T @ sp.diags(self.inv_L0_p) @ E @ sp.diags(self.inv_degree_n)
+            H = H + U @ (E.T @ sp.diags(self.kl_p) @ B)
+        return H.tocsr()

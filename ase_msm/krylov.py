@@ -1,0 +1,189 @@
+"""Compiled Krylov solvers for the Newton system H dx = f on the allowed displacements.
+
+The unknowns are one 3-vector per free node; P_f33 projects each onto the
+displacements its constraints allow, so the operator is P H P (``jacobian``), never
+formed.  Block-Jacobi preconditioned CG (H symmetric: D = 0) and BiCGSTAB (any H).
+Everything runs in numba: no per-iteration Python or BLAS calls.
+"""
+import numba
+import numpy as np
+
+from .jacobian import hessian_product
+
+
+@numba.njit(cache=True)
+def _blocks_times(M_f33, y_f3, out_f3):
+    """out_i = M_i y_i for 3x3 blocks M_i."""
+    for i in range(y_f3.shape[0]):
+        y0, y1, y2 = y_f3[i, 0], y_f3[i, 1], y_f3[i, 2]
+        for c in range(3):
+            out_f3[i, c] = M_f33[i, c, 0] * y0 + M_f33[i, c, 1] * y1 + M_f33[i, c, 2] * y2
+
+
+@numba.njit(cache=True)
+def _operator(y_f3, free_f, P_f33, lin_args, v_n3, hv_n3, dJ_n, out_f3):
+    """out = P H P y, y and out on the free nodes; v_n3 is zero outside them."""
+    for i in range(free_f.size):
+        n = free_f[i]
+        y0, y1, y2 = y_f3[i, 0], y_f3[i, 1], y_f3[i, 2]
+        for c in range(3):
+            v_n3[n, c] = P_f33[i, c, 0] * y0 + P_f33[i, c, 1] * y1 + P_f33[i, c, 2] * y2
+    hessian_product(v_n3, *lin_args, hv_n3, dJ_n)
+    for i in range(free_f.size):
+        n = free_f[i]
+        h0, h1, h2 = hv_n3[n, 0], hv_n3[n, 1], hv_n3[n, 2]
+        for c in range(3):
+            out_f3[i, c] = P_f33[i, c, 0] * h0 + P_f33[i, c, 1] * h1 + P_f33[i, c, 2] * h2
+
+
+@numba.njit(cache=True)
+def _dot(x, y):
+    s = 0.0
+    for i in range(x.shape[0]):
+        s += x[i, 0] * y[i, 0] + x[i, 1] * y[i, 1] + x[i, 2] * y[i, 2]
+    return s
+
+
+@numba.njit(cache=True)
+def _axpy(alpha, x, y):
+    """y += alpha x"""
+    for i in range(x.shape[0]):
+        for c in range(3):
+            y[i, c] += alpha * x[i, c]
+
+
+@numba.njit(cache=True)
+def _pcg(b_f3, M_f33, rtol, maxiter, op_args):
+    x, r = np.zeros_like(b_f3), b_f3.copy()
+    z, Ap = np.empty_like(b_f3), np.empty_like(b_f3)
+    _blocks_times(M_f33, r, z)
+    p = z.copy()
+    rz = _dot(r, z)
+    target = rtol * np.sqrt(_dot(b_f3, b_f3))
+    for it in range(maxiter):
+        if np.sqrt(_dot(r, r)) <= target:
+            return x, it, True
+        _operator(p, *op_args, Ap)
+        pAp = _dot(p, Ap)
+        if not pAp > 0.0:  # H is not positive definite on the Krylov space
+            return x, it, False
+        alpha = rz / pAp
+        _axpy(alpha, p, x)
+        _axpy(-alpha, Ap, r)
+        _blocks_times(M_f33, r, z)
+        rz_new = _dot(r, z)
+        beta = rz_new / rz
+        for i in range(p.shape[0]):
+            for c in range(3):
+                p[i, c] = z[i, c] + beta * p[i, c]
+        rz = rz_new
+    return x, maxiter, np.sqrt(_dot(r, r)) <= target
+
+
+@numba.njit(cache=True)
+def _bicgstab(b_f3, M_f33, rtol, maxiter, op_args):
+    x, r = np.zeros_like(b_f3), b_f3.copy()
+    r_hat = b_f3.copy()
+    p, v = np.zeros_like(b_f3), np.zeros_like(b_f3)
+    y, z, t = np.empty_like(b_f3), np.empty_like(b_f3), np.empty_like(b_f3)
+    rho = alpha = omega = 1.0
+    target = rtol * np.sqrt(_dot(b_f3, b_f3))
+    for it in range(maxiter):
+        if np.sqrt(_dot(r, r)) <= target:
+            return x, it, True
+        rho_new = _dot(r_hat, r)
+        if rho_new == 0.0 or omega == 0.0:  # breakdown
+            return x, it, False
+        beta = rho_new / rho * alpha / omega
+        for i in range(p.shape[0]):
+            for c in range(3):
+                p[i, c] = r[i, c] + beta * (p[i, c] - omega * v[i, c])
+        _blocks_times(M_f33, p, y)
+        _operator(y, *op_args, v)
+        alpha = rho_new / _dot(r_hat, v)
+        _axpy(alpha, y, x)
+        _axpy(-alpha, v, r)  # r is now s
+        if np.sqrt(_dot(r, r)) <= target:
+            return x, it + 1, True
+        _blocks_times(M_f33, r, z)
+        _operator(z, *op_args, t)
+        tt = _dot(t, t)
+        omega = _dot(t, r) / tt if tt > 0.0 else 0.0
+        _axpy(omega, z, x)
+        _axpy(-omega, t, r)
+        rho = rho_new
+    return x, maxiter, np.sqrt(_dot(r, r)) <= target
+
+
+@numba.njit(cache=True)
+def _sandwich(P, A, out):
+    """out = P A P for 3x3 arrays."""
+    for c in range(3):
+        for d in range(3):
+            s = 0.0
+            for i in range(3):
+                for j in range(3):
+                    s += P[c, i] * A[i, j] * P[j, d]
+            out[c, d] = s
+
+
+@numba.njit(cache=True)
+def _block_jacobi(P_f33, H_f33, out_f33):
+    """out_i = P_i (P_i H_i P_i + I - P_i)^-1 P_i; returns the first singular block or -1."""
+    A, inv = np.empty((3, 3)), np.empty((3, 3))
+    for i in range(P_f33.shape[0]):
+        _sandwich(P_f33[i], H_f33[i], A)
+        for c in range(3):
+            for d in range(3):
+                A[c, d] += (1.0 if c == d else 0.0) - P_f33[i, c, d]
+        for c in range(3):  # adjugate
+            c1, c2 = (c + 1) % 3, (c + 2) % 3
+            for d in range(3):
+                d1, d2 = (d + 1) % 3, (d + 2) % 3
+                inv[d, c] = A[c1, d1] * A[c2, d2] - A[c1, d2] * A[c2, d1]
+        det = A[0, 0] * inv[0, 0] + A[0, 1] * inv[1, 0] + A[0, 2] * inv[2, 0]
+        if not np.abs(det) > 1e-14 * np.abs(A).max() ** 3:
+            return i
+        inv /= det
+        _sandwich(P_f33[i], inv, out_f33[i])
+    return -1
+
+
+def norm(x_f3):
+    """Euclidean norm of a (F, 3) array (compiled; no BLAS threads)."""
+    return float(np.sqrt(_dot(np.ascontiguousarray(x_f3, dtype=np.float64), np.ascontiguousarray(x_f3, dtype=np.float64))))
+
+
+class SingularBlockError(ArithmeticError):
+    """The Jacobian block of one free node is singular on its allowed displacements."""
+
+    def __init__(self, node):
+        super().__init__(f"the Jacobian block of node {node} is singular on its allowed displacements")
+        self.node = node
+
+
+def solve_newton_system(lin, free_f, P_f33, f_f3, rtol, maxiter):
+    """Solve P H P dx = f_f3 on the free nodes to relative residual ``rtol``.
+
+    Block-Jacobi preconditioned CG when H is symmetric (D = 0), BiCGSTAB otherwise or
+    when CG meets a direction of non-positive curvature.  Returns (dx_f3, iterations,
+    relative residual, method); SingularBlockError if a node block cannot be inverted.
+    """
+    n = lin.n_nodes
+    P_f33 = np.ascontiguousarray(P_f33, dtype=np.float64)
+    free_f = np.asarray(free_f, np.int64)
+    M_f33 = np.empty_like(P_f33)
+    singular = _block_jacobi(P_f33, np.ascontiguousarray(lin.block_diagonal()[free_f]), M_f33)
+    if singular >= 0:
+        raise SingularBlockError(int(free_f[singular]))
+    op_args = (free_f, P_f33, lin.args(), np.zeros((n, 3)), np.empty((n, 3)), np.empty(n))
+    b_f3 = np.ascontiguousarray(f_f3, dtype=np.float64)
+    dx_f3, iterations, ok = (_pcg if lin.D == 0.0 else _bicgstab)(b_f3, M_f33, float(rtol), int(maxiter), op_args)
+    method = "CG" if lin.D == 0.0 else "BiCGSTAB"
+    if not ok and lin.D == 0.0:
+        dx_f3, more, ok = _bicgstab(b_f3, M_f33, float(rtol), int(maxiter), op_args)
+        iterations += more
+        method = "CG then BiCGSTAB"
+    check_f3 = np.empty_like(b_f3)
+    _operator(dx_f3, *op_args, check_f3)
+    return dx_f3, iterations, norm(check_f3 - b_f3) / norm(b_f3), method

@@ -1,0 +1,190 @@
+"""Static equilibrium: Newton's method on the analytic Jacobian, as an ASE optimizer.
+
+Each MSMNewton step solves H dx = f (H = -df/dx from ``jacobian.Linearisation``,
+never formed) on the displacements the constraints allow (``krylov``: conjugate
+gradients for D = 0, where H is symmetric, BiCGSTAB otherwise, Section 3).  The
+linear tolerance follows Eisenstat and Walker (inexact Newton, quadratic convergence
+near the solution), and the step is backtracked until the constrained force norm
+decreases (there is no energy to line-search on when D != 0).  See docs/solvers.md.
+"""
+import numpy as np
+from ase.constraints import FixAtoms, FixCartesian, FixedLine, FixedPlane
+from ase.optimize.optimize import Optimizer
+
+from .calculator import MSMCalculator, SpringCollapseError
+from .jacobian import Linearisation
+from .krylov import SingularBlockError, norm as _norm, solve_newton_system
+
+SUPPORTED = (FixAtoms, FixCartesian, FixedPlane, FixedLine)
+
+
+class ConvergenceError(RuntimeError):
+    """MSMNewton cannot reach equilibrium: floppy or singular Jacobian, non-finite values, no decrease."""
+
+
+def _removed_directions(constraint):
+    """Unit vectors of the displacements ``constraint`` forbids (k, 3)."""
+    if isinstance(constraint, FixCartesian):
+        return np.eye(3)[constraint.mask]
+    if isinstance(constraint, FixedPlane):
+        return constraint.dir[None, :]
+    return np.linalg.svd(constraint.dir[None, :])[2][1:]  # FixedLine: the plane normal to the line
+
+
+def allowed_projectors(atoms):
+    """Per-node orthogonal projectors (N, 3, 3) onto the displacements atoms' constraints allow.
+
+    Constraints on the same node combine by intersecting their allowed subspaces.
+    """
+    P_n33 = np.tile(np.eye(3), (len(atoms), 1, 1))
+    for constraint in atoms.constraints:
+        if not isinstance(constraint, SUPPORTED):
+            names = ", ".join(c.__name__ for c in SUPPORTED)
+            raise ValueError(f"MSMNewton supports the constraints {names}; got {constraint!r}")
+        index = np.unique(constraint.index)
+        if isinstance(constraint, FixAtoms):
+            P_n33[index] = 0.0
+            continue
+        for r in _removed_directions(constraint):
+            q_k3 = P_n33[index] @ r  # r's part inside the allowed subspace
+            qq_k = np.einsum("ki,ki->k", q_k3, q_k3)
+            cut = qq_k > 1e-12
+            P_n33[index[cut]] -= q_k3[cut, :, None] * q_k3[cut, None, :] / qq_k[cut, None, None]
+    return P_n33
+
+
+def curvature_scale(atoms):
+    """Mean diagonal of H = -df/dx over the coordinates atoms' constraints leave free (eV/Å^2).
+
+    A good ``alpha`` (initial Hessian) for ASE's BFGS and LBFGS: their default 70 is
+    several times too soft for stiff networks (K = 100, nu <= 0.25), and LBFGS then
+    diverges.
+    """
+    calc = atoms.calc
+    S_p, L_p = calc.spring_tensions(atoms)
+    P_n33 = allowed_projectors(atoms)
+    blocks = Linearisation(atoms.positions, calc.arrays, S_p, L_p).block_diagonal()
+    allowed = np.einsum("nii->", P_n33)
+    if allowed < 0.5:
+        raise ValueError("the constraints leave no coordinate free")
+    return float(np.einsum("nij,nji->", P_n33, blocks) / allowed)
+
+
+class MSMNewton(Optimizer):
+    """Newton's method with the analytic Jacobian of MSMCalculator, as an ASE Optimizer.
+
+    ``atoms.calc`` must be an MSMCalculator.  Supports the constraints FixAtoms,
+    FixCartesian, FixedPlane and FixedLine (other constraints: ValueError).
+    ``maxstep`` (Å) caps the largest node displacement of a step; ``max_backtracks``
+    halvings of the step are tried before giving up; ``max_linear_iterations``
+    bounds each Krylov solve.  ``run(fmax=...)``, ``attach``, ``trajectory=``,
+    ``logfile=``, ``nsteps`` behave as for any ASE optimizer; ``linear_iterations``
+    counts the Krylov iterations so far.
+
+    Raises ConvergenceError (with the reason) when a free node's springs do not hold
+    it in all its allowed directions, when the linear solve fails (singular or
+    indefinite Jacobian), on non-finite values, or when no backtracked step lowers
+    the force norm.
+    """
+
+    def __init__(self, atoms, logfile="-", trajectory=None, append_trajectory=False, maxstep=0.2,
+                 max_backtracks=30, max_linear_iterations=2000, **kwargs):
+        if not isinstance(getattr(atoms, "calc", None), MSMCalculator):
+            raise ValueError(f"MSMNewton needs ase.Atoms with an MSMCalculator attached; got {atoms!r}")
+        if not (np.isfinite(maxstep) and maxstep > 0):
+            raise ValueError(f"maxstep={maxstep!r} must be a finite positive number")
+        self.maxstep = float(maxstep)
+        self.max_backtracks = int(max_backtracks)
+        self.max_linear_iterations = int(max_linear_iterations)
+        allowed_projectors(atoms)  # unsupported constraints fail here already
+        super().__init__(atoms, restart=None, logfile=logfile, trajectory=trajectory,
+                         append_trajectory=append_trajectory, **kwargs)
+
+    def initialize(self):
+        self.linear_iterations = 0
+        self._last_norm = None
+        self._held = None  # the projectors for which the network was checked to hold every free node
+
+    def step(self):
+        atoms, calc = self.atoms, self.atoms.calc
+        P_n33 = allowed_projectors(atoms)
+        free = np.flatnonzero(np.einsum("nii->n", P_n33) > 0.5)
+        if free.size == 0:
+            return
+        P_f33 = P_n33[free]
+        x_n3 = atoms.get_positions()
+        S_p, L_p = calc.spring_tensions(atoms)
+        f_f3 = _project(P_f33, calc.get_forces(atoms)[free])
+        norm = _norm(f_f3)
+        if not np.isfinite(norm):
+            raise ConvergenceError(f"the forces are not finite at step {self.nsteps}")
+        touches = np.zeros(len(atoms), bool)
+        touches[free] = True
+        lin = Linearisation(x_n3, calc.arrays, S_p, L_p, touches[calc.arrays.a_p] | touches[calc.arrays.b_p])
+        if self._held is None or not np.array_equal(self._held, P_n33):
+            _check_held(lin, free, P_f33)
+            self._held = P_n33
+        try:
+            dx_f3, iterations, residual, method = solve_newton_system(
+                lin, free, P_f33, f_f3, self._forcing(norm), self.max_linear_iterations)
+        except SingularBlockError as error:
+            raise ConvergenceError(f"the network is floppy: {error} (springs of zero stiffness?)") from None
+        self.linear_iterations += iterations
+        if not (np.all(np.isfinite(dx_f3)) and residual < 0.5):
+            raise ConvergenceError(
+                f"the linear solve failed at step {self.nsteps}: {method} reached relative residual {residual:.3g} "
+                f"after {iterations} iterations; the Jacobian is singular or indefinite "
+                f"(a floppy mode, a rigid-body motion or a buckling instability)")
+        self._backtrack(x_n3, free, P_f33, dx_f3, norm)
+
+    def _forcing(self, norm):
+        """Relative linear tolerance: Eisenstat-Walker choice 2, floored near the target."""
+        eta = 1e-2 if self._last_norm is None else min(1e-2, 0.9 * (norm / self._last_norm) ** 2)
+        self._last_norm = norm
+        if self.fmax is not None:
+            eta = max(eta, min(1e-2, 0.2 * self.fmax / norm))
+        return max(eta, 1e-14)
+
+    def _backtrack(self, x_n3, free, P_f33, dx_f3, norm0):
+        """Halve the step until the constrained force norm decreases enough (Armijo on |f|)."""
+        atoms, calc = self.atoms, self.atoms.calc
+        longest = np.linalg.norm(dx_f3, axis=1).max()
+        alpha = min(1.0, self.maxstep / longest) if longest > 0 else 1.0
+        for _ in range(self.max_backtracks + 1):
+            x = x_n3.copy()
+            x[free] += alpha * dx_f3
+            atoms.set_positions(x)  # applies the constraints: fixed coordinates stay bitwise
+            try:
+                norm = _norm(_project(P_f33, calc.get_forces(atoms)[free]))
+            except SpringCollapseError:
+                norm = np.inf
+            if norm <= (1.0 - 1e-4 * alpha) * norm0:
+                return
+            alpha *= 0.5
+        atoms.set_positions(x_n3)
+        raise ConvergenceError(
+            f"no step along the Newton direction lowers the force norm {norm0:.3g} at step {self.nsteps} "
+            f"(backtracked {self.max_backtracks} times to alpha={2 * alpha:.3g}); the Jacobian may be inaccurate "
+            f"there or the forces discontinuous")
+
+
+def _project(P_f33, v_f3):
+    return np.einsum("fij,fj->fi", P_f33, v_f3)
+
+
+def _check_held(lin, free, P_f33):
+    """Raise ConvergenceError if some free node's springs do not span its allowed directions."""
+    T_f33 = P_f33 @ lin.direction_tensors()[free] @ P_f33
+    scale = np.maximum(np.einsum("fii->f", T_f33), 1e-300)
+    held_f = np.sum(np.linalg.eigvalsh(T_f33) > 1e-8 * scale[:, None], axis=1)
+    allowed_f = np.rint(np.einsum("fii->f", P_f33)).astype(int)
+    loose = np.flatnonzero(held_f < allowed_f)
+    if loose.size:
+        f = loose[0]
+        n = int(free[f])
+        degree = int(np.count_nonzero((lin.a_p == n) | (lin.b_p == n)))
+        raise ConvergenceError(
+            f"the network is floppy: node {n} may move in {allowed_f[f]} direction(s) but its {degree} spring(s) "
+            f"hold it in only {held_f[f]} ({loose.size} such node(s): {free[loose[:10]].tolist()}); "
+            f"fix these nodes or remove them")
+
