@@ -110,7 +110,8 @@ class Linearisation:
         self.u_p3 = np.empty((len(L_p), 3))
         _unit_vectors(x_n3, self.a_p, self.b_p, L_p, self.u_p3)
         self.c_p = np.asarray(S_p)[keep] / L_p
-        self.kd_p = (1.0 - abs(arrays.D)) * arrays.k_p[keep]
+        self.k_p = arrays.k_p[keep]
+        self.kd_p = (1.0 - abs(arrays.D)) * self.k_p
         self.kl_p = 0.5 * arrays.D * arrays.k_p[keep] * arrays.L0_p[keep]
         self._dJ_n = np.empty(self.n_nodes)
 
@@ -139,11 +140,16 @@ class Linearisation:
         _node_blocks(*self.args(), out_n33, np.empty((n, 3)), np.empty((n, 3)))
         return out_n33
 
-    def direction_tensors(self):
-        """sum_p u_p u_p^T over each node's springs (N, 3, 3): the directions its springs hold."""
+    def direction_tensors(self, weight_p=None):
+        """sum_p w_p u_p u_p^T over each node's springs (N, 3, 3), w_p = 1 by default.
+
+        With w = 1 its rank counts the directions the node's springs hold; with
+        w = k_p it is the node block of the plain spring stiffness B^T K B.
+        """
         n, P = self.n_nodes, len(self.a_p)
+        w_p = np.ones(P) if weight_p is None else np.ascontiguousarray(weight_p, dtype=np.float64)
         out_n33 = np.empty((n, 3, 3))
-        _node_blocks(self.a_p, self.b_p, self.u_p3, np.zeros(P), np.ones(P), self.kl_p, self.inv_L0_p,
+        _node_blocks(self.a_p, self.b_p, self.u_p3, np.zeros(P), w_p, self.kl_p, self.inv_L0_p,
                      self.inv_degree_n, False, out_n33, np.empty((n, 3)), np.empty((n, 3)))
         return out_n33
 

@@ -1,8 +1,9 @@
 """Compiled Krylov solvers for the Newton system H dx = f on the allowed displacements.
 
 The unknowns are one 3-vector per free node; P_f33 projects each onto the
-displacements its constraints allow, so the operator is P H P (``jacobian``), never
-formed.  Block-Jacobi preconditioned CG (H symmetric: D = 0) and BiCGSTAB (any H).
+displacements its constraints allow, so the operator is P (H + s I) P (``jacobian``;
+s >= 0 the shift of pseudo-transient continuation), never formed.  Block-Jacobi
+preconditioned CG (H symmetric: D = 0) and BiCGSTAB (any H).
 Everything runs in numba: no per-iteration Python or BLAS calls.
 """
 import numba
@@ -21,8 +22,8 @@ def _blocks_times(M_f33, y_f3, out_f3):
 
 
 @numba.njit(cache=True)
-def _operator(y_f3, free_f, P_f33, lin_args, v_n3, hv_n3, dJ_n, out_f3):
-    """out = P H P y, y and out on the free nodes; v_n3 is zero outside them."""
+def _operator(y_f3, free_f, P_f33, lin_args, shift, v_n3, hv_n3, dJ_n, out_f3):
+    """out = P (H + shift I) P y, y and out on the free nodes; v_n3 is zero outside them."""
     for i in range(free_f.size):
         n = free_f[i]
         y0, y1, y2 = y_f3[i, 0], y_f3[i, 1], y_f3[i, 2]
@@ -33,7 +34,7 @@ def _operator(y_f3, free_f, P_f33, lin_args, v_n3, hv_n3, dJ_n, out_f3):
         n = free_f[i]
         h0, h1, h2 = hv_n3[n, 0], hv_n3[n, 1], hv_n3[n, 2]
         for c in range(3):
-            out_f3[i, c] = P_f33[i, c, 0] * h0 + P_f33[i, c, 1] * h1 + P_f33[i, c, 2] * h2
+            out_f3[i, c] = P_f33[i, c, 0] * h0 + P_f33[i, c, 1] * h1 + P_f33[i, c, 2] * h2 + shift * v_n3[n, c]
 
 
 @numba.njit(cache=True)
@@ -52,6 +53,9 @@ def _axpy(alpha, x, y):
             y[i, c] += alpha * x[i, c]
 
 
+CONVERGED, STALLED, NEGATIVE_CURVATURE, BREAKDOWN = 0, 1, 2, 3
+
+
 @numba.njit(cache=True)
 def _pcg(b_f3, M_f33, rtol, maxiter, op_args):
     x, r = np.zeros_like(b_f3), b_f3.copy()
@@ -62,11 +66,11 @@ def _pcg(b_f3, M_f33, rtol, maxiter, op_args):
     target = rtol * np.sqrt(_dot(b_f3, b_f3))
     for it in range(maxiter):
         if np.sqrt(_dot(r, r)) <= target:
-            return x, it, True
+            return x, it, CONVERGED
         _operator(p, *op_args, Ap)
         pAp = _dot(p, Ap)
         if not pAp > 0.0:  # H is not positive definite on the Krylov space
-            return x, it, False
+            return x, it, NEGATIVE_CURVATURE
         alpha = rz / pAp
         _axpy(alpha, p, x)
         _axpy(-alpha, Ap, r)
@@ -77,7 +81,7 @@ def _pcg(b_f3, M_f33, rtol, maxiter, op_args):
             for c in range(3):
                 p[i, c] = z[i, c] + beta * p[i, c]
         rz = rz_new
-    return x, maxiter, np.sqrt(_dot(r, r)) <= target
+    return x, maxiter, CONVERGED if np.sqrt(_dot(r, r)) <= target else STALLED
 
 
 @numba.njit(cache=True)
@@ -90,29 +94,33 @@ def _bicgstab(b_f3, M_f33, rtol, maxiter, op_args):
     target = rtol * np.sqrt(_dot(b_f3, b_f3))
     for it in range(maxiter):
         if np.sqrt(_dot(r, r)) <= target:
-            return x, it, True
+            return x, it, CONVERGED
         rho_new = _dot(r_hat, r)
-        if rho_new == 0.0 or omega == 0.0:  # breakdown
-            return x, it, False
+        if rho_new == 0.0 or omega == 0.0:
+            return x, it, BREAKDOWN
         beta = rho_new / rho * alpha / omega
         for i in range(p.shape[0]):
             for c in range(3):
                 p[i, c] = r[i, c] + beta * (p[i, c] - omega * v[i, c])
         _blocks_times(M_f33, p, y)
         _operator(y, *op_args, v)
+        if not _dot(y, v) > 0.0:  # the symmetric part of H is not positive definite
+            return x, it, NEGATIVE_CURVATURE
         alpha = rho_new / _dot(r_hat, v)
         _axpy(alpha, y, x)
         _axpy(-alpha, v, r)  # r is now s
         if np.sqrt(_dot(r, r)) <= target:
-            return x, it + 1, True
+            return x, it + 1, CONVERGED
         _blocks_times(M_f33, r, z)
         _operator(z, *op_args, t)
+        if not _dot(z, t) > 0.0:
+            return x, it + 1, NEGATIVE_CURVATURE
         tt = _dot(t, t)
         omega = _dot(t, r) / tt if tt > 0.0 else 0.0
         _axpy(omega, z, x)
         _axpy(-omega, t, r)
         rho = rho_new
-    return x, maxiter, np.sqrt(_dot(r, r)) <= target
+    return x, maxiter, CONVERGED if np.sqrt(_dot(r, r)) <= target else STALLED
 
 
 @numba.njit(cache=True)
@@ -162,28 +170,32 @@ class SingularBlockError(ArithmeticError):
         self.node = node
 
 
-def solve_newton_system(lin, free_f, P_f33, f_f3, rtol, maxiter):
-    """Solve P H P dx = f_f3 on the free nodes to relative residual ``rtol``.
+def solve_newton_system(lin, free_f, P_f33, f_f3, rtol, maxiter, shift=0.0):
+    """Solve P (H + shift I) P dx = f_f3 on the free nodes to relative residual ``rtol``.
 
-    Block-Jacobi preconditioned CG when H is symmetric (D = 0), BiCGSTAB otherwise or
-    when CG meets a direction of non-positive curvature.  Returns (dx_f3, iterations,
-    relative residual, method); SingularBlockError if a node block cannot be inverted.
+    Block-Jacobi preconditioned CG when H is symmetric (D = 0), BiCGSTAB otherwise.
+    Returns (dx_f3, iterations, relative residual, failure): failure is None when dx
+    is usable (residual below 0.5, and y.(H + s)y > 0 for every search direction y:
+    an indefinite symmetric part stops the solve), else the reason.  SingularBlockError if a node block cannot be inverted.
     """
     n = lin.n_nodes
     P_f33 = np.ascontiguousarray(P_f33, dtype=np.float64)
     free_f = np.asarray(free_f, np.int64)
     M_f33 = np.empty_like(P_f33)
-    singular = _block_jacobi(P_f33, np.ascontiguousarray(lin.block_diagonal()[free_f]), M_f33)
+    singular = _block_jacobi(P_f33, lin.block_diagonal()[free_f] + shift * np.eye(3), M_f33)
     if singular >= 0:
         raise SingularBlockError(int(free_f[singular]))
-    op_args = (free_f, P_f33, lin.args(), np.zeros((n, 3)), np.empty((n, 3)), np.empty(n))
+    op_args = (free_f, P_f33, lin.args(), float(shift), np.zeros((n, 3)), np.empty((n, 3)), np.empty(n))
     b_f3 = np.ascontiguousarray(f_f3, dtype=np.float64)
-    dx_f3, iterations, ok = (_pcg if lin.D == 0.0 else _bicgstab)(b_f3, M_f33, float(rtol), int(maxiter), op_args)
     method = "CG" if lin.D == 0.0 else "BiCGSTAB"
-    if not ok and lin.D == 0.0:
-        dx_f3, more, ok = _bicgstab(b_f3, M_f33, float(rtol), int(maxiter), op_args)
-        iterations += more
-        method = "CG then BiCGSTAB"
+    dx_f3, iterations, status = (_pcg if lin.D == 0.0 else _bicgstab)(b_f3, M_f33, float(rtol), int(maxiter), op_args)
     check_f3 = np.empty_like(b_f3)
     _operator(dx_f3, *op_args, check_f3)
-    return dx_f3, iterations, norm(check_f3 - b_f3) / norm(b_f3), method
+    residual = norm(check_f3 - b_f3) / norm(b_f3)
+    failure = None
+    if status == NEGATIVE_CURVATURE:
+        failure = (f"{method} met negative curvature after {iterations} iterations: the symmetric part of the "
+                   f"Jacobian is not positive definite")
+    elif status == BREAKDOWN or not (residual < 0.5 and np.all(np.isfinite(dx_f3))):
+        failure = f"{method} reached relative residual {residual:.3g} after {iterations} iterations"
+    return dx_f3, iterations, residual, failure

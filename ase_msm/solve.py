@@ -63,38 +63,44 @@ def curvature_scale(atoms):
     calc = atoms.calc
     S_p, L_p = calc.spring_tensions(atoms)
     P_n33 = allowed_projectors(atoms)
-    blocks = Linearisation(atoms.positions, calc.arrays, S_p, L_p).block_diagonal()
-    allowed = np.einsum("nii->", P_n33)
-    if allowed < 0.5:
+    if np.einsum("nii->", P_n33) < 0.5:
         raise ValueError("the constraints leave no coordinate free")
-    return float(np.einsum("nij,nji->", P_n33, blocks) / allowed)
+    return _mean_trace(P_n33, Linearisation(atoms.positions, calc.arrays, S_p, L_p).block_diagonal())
 
 
 class MSMNewton(Optimizer):
     """Newton's method with the analytic Jacobian of MSMCalculator, as an ASE Optimizer.
 
     ``atoms.calc`` must be an MSMCalculator.  Supports the constraints FixAtoms,
-    FixCartesian, FixedPlane and FixedLine (other constraints: ValueError).
-    ``maxstep`` (Å) caps the largest node displacement of a step; ``max_backtracks``
-    halvings of the step are tried before giving up; ``max_linear_iterations``
-    bounds each Krylov solve.  ``run(fmax=...)``, ``attach``, ``trajectory=``,
-    ``logfile=``, ``nsteps`` behave as for any ASE optimizer; ``linear_iterations``
-    counts the Krylov iterations so far.
+    FixCartesian, FixedPlane and FixedLine (others: ValueError).  ``maxstep`` (Å)
+    caps the largest node displacement of a step; ``max_linear_iterations`` bounds
+    each Krylov solve.  ``run(fmax=...)``, ``attach``, ``trajectory=``, ``logfile=``,
+    ``nsteps`` behave as for any ASE optimizer; ``linear_iterations`` counts the
+    Krylov iterations so far.
+
+    A Newton step is backtracked (1, 1/2, 1/4) until the constrained force norm drops
+    by the Armijo factor.  When that fails, or the linear solve does (also when it
+    meets negative curvature, so saddles are left rather than converged to), the
+    step becomes pseudo-transient: (H + s I) dx = f, an implicit Euler step of
+    the overdamped flow dx/dt = f with dt = 1/s.  s starts at 0.1 of the mean spring
+    stiffness per coordinate (the diagonal of B^T K B), grows tenfold while steps
+    fail (up to ``max_retries`` times) and shrinks with the force norm (switched
+    evolution relaxation) back to pure Newton.  ``shift`` is the current s.  For
+    D != 0, stability is judged by the symmetric part of the Jacobian only.
 
     Raises ConvergenceError (with the reason) when a free node's springs do not hold
-    it in all its allowed directions, when the linear solve fails (singular or
-    indefinite Jacobian), on non-finite values, or when no backtracked step lowers
-    the force norm.
+    it in all its allowed directions, on non-finite forces, or when no step lowers
+    the forces even at the largest shift.
     """
 
     def __init__(self, atoms, logfile="-", trajectory=None, append_trajectory=False, maxstep=0.2,
-                 max_backtracks=30, max_linear_iterations=2000, **kwargs):
+                 max_retries=10, max_linear_iterations=2000, **kwargs):
         if not isinstance(getattr(atoms, "calc", None), MSMCalculator):
             raise ValueError(f"MSMNewton needs ase.Atoms with an MSMCalculator attached; got {atoms!r}")
         if not (np.isfinite(maxstep) and maxstep > 0):
             raise ValueError(f"maxstep={maxstep!r} must be a finite positive number")
         self.maxstep = float(maxstep)
-        self.max_backtracks = int(max_backtracks)
+        self.max_retries = int(max_retries)
         self.max_linear_iterations = int(max_linear_iterations)
         allowed_projectors(atoms)  # unsupported constraints fail here already
         super().__init__(atoms, restart=None, logfile=logfile, trajectory=trajectory,
@@ -102,6 +108,8 @@ class MSMNewton(Optimizer):
 
     def initialize(self):
         self.linear_iterations = 0
+        self.shift = 0.0
+        self._first_shift = None  # 0.1 of the mean diagonal of B^T K B, set at the first failed Newton step
         self._last_norm = None
         self._held = None  # the projectors for which the network was checked to hold every free node
 
@@ -124,18 +132,26 @@ class MSMNewton(Optimizer):
         if self._held is None or not np.array_equal(self._held, P_n33):
             _check_held(lin, free, P_f33)
             self._held = P_n33
-        try:
-            dx_f3, iterations, residual, method = solve_newton_system(
-                lin, free, P_f33, f_f3, self._forcing(norm), self.max_linear_iterations)
-        except SingularBlockError as error:
-            raise ConvergenceError(f"the network is floppy: {error} (springs of zero stiffness?)") from None
-        self.linear_iterations += iterations
-        if not (np.all(np.isfinite(dx_f3)) and residual < 0.5):
-            raise ConvergenceError(
-                f"the linear solve failed at step {self.nsteps}: {method} reached relative residual {residual:.3g} "
-                f"after {iterations} iterations; the Jacobian is singular or indefinite "
-                f"(a floppy mode, a rigid-body motion or a buckling instability)")
-        self._backtrack(x_n3, free, P_f33, dx_f3, norm)
+        rtol = self._forcing(norm)
+        for _ in range(self.max_retries + 1):
+            try:
+                dx_f3, iterations, _, failure = solve_newton_system(
+                    lin, free, P_f33, f_f3, rtol, self.max_linear_iterations, self.shift)
+            except SingularBlockError as error:
+                raise ConvergenceError(f"the network is floppy: {error} (springs of zero stiffness?)") from None
+            self.linear_iterations += iterations
+            if failure is None:
+                if self._try_step(x_n3, free, dx_f3, P_f33, norm):
+                    return
+                failure = "no step along it lowered the forces"
+            if self._first_shift is None:
+                self._first_shift = 0.1 * _mean_trace(P_f33, lin.direction_tensors(lin.k_p)[free])
+            self.shift = max(10.0 * self.shift, self._first_shift)
+        atoms.set_positions(x_n3)
+        raise ConvergenceError(
+            f"no step lowers the force norm {norm:.3g} at step {self.nsteps}, even with the shift "
+            f"s = {self.shift / 10:.3g} eV/Å^2 (last try: {failure}); the Jacobian is singular or indefinite here "
+            f"(a floppy mode or a mechanical instability)")
 
     def _forcing(self, norm):
         """Relative linear tolerance: Eisenstat-Walker choice 2, floored near the target."""
@@ -145,12 +161,17 @@ class MSMNewton(Optimizer):
             eta = max(eta, min(1e-2, 0.2 * self.fmax / norm))
         return max(eta, 1e-14)
 
-    def _backtrack(self, x_n3, free, P_f33, dx_f3, norm0):
-        """Halve the step until the constrained force norm decreases enough (Armijo on |f|)."""
+    def _try_step(self, x_n3, free, dx_f3, P_f33, norm0):
+        """Move along dx_f3 if that lowers the forces enough; True when a step was taken.
+
+        Newton (shift 0): backtrack 1, 1/2, 1/4 with the Armijo test on the constrained
+        force norm.  Shifted: one step, kept if the norm at most doubles; the shift then
+        scales with the norm ratio and returns to 0 once negligible.
+        """
         atoms, calc = self.atoms, self.atoms.calc
         longest = np.linalg.norm(dx_f3, axis=1).max()
         alpha = min(1.0, self.maxstep / longest) if longest > 0 else 1.0
-        for _ in range(self.max_backtracks + 1):
+        for _ in range(3 if self.shift == 0.0 else 1):
             x = x_n3.copy()
             x[free] += alpha * dx_f3
             atoms.set_positions(x)  # applies the constraints: fixed coordinates stay bitwise
@@ -158,18 +179,25 @@ class MSMNewton(Optimizer):
                 norm = _norm(_project(P_f33, calc.get_forces(atoms)[free]))
             except SpringCollapseError:
                 norm = np.inf
-            if norm <= (1.0 - 1e-4 * alpha) * norm0:
-                return
+            if self.shift == 0.0 and norm <= (1.0 - 1e-4 * alpha) * norm0:
+                return True
+            if self.shift > 0.0 and norm < 2.0 * norm0:
+                self.shift *= norm / norm0
+                if self.shift < 1e-6 * self._first_shift:
+                    self.shift = 0.0
+                return True
             alpha *= 0.5
         atoms.set_positions(x_n3)
-        raise ConvergenceError(
-            f"no step along the Newton direction lowers the force norm {norm0:.3g} at step {self.nsteps} "
-            f"(backtracked {self.max_backtracks} times to alpha={2 * alpha:.3g}); the Jacobian may be inaccurate "
-            f"there or the forces discontinuous")
+        return False
 
 
 def _project(P_f33, v_f3):
     return np.einsum("fij,fj->fi", P_f33, v_f3)
+
+
+def _mean_trace(P_f33, H_f33):
+    """Mean diagonal of P H P over the allowed coordinates."""
+    return float(np.einsum("fij,fji->", P_f33, H_f33) / np.einsum("fii->", P_f33))
 
 
 def _check_held(lin, free, P_f33):

@@ -195,6 +195,25 @@ def test_newton_is_an_ase_optimizer(tiny_cube, tmp_path):
     assert opt.converged() and opt.linear_iterations > 0
 
 
+@pytest.mark.parametrize("nu", [0.25, 0.45])
+def test_pseudo_transient_steps_reach_a_stable_equilibrium(tiny_cube, nu):
+    """Squeeze only the x faces by 15 %: Newton alone meets an indefinite Jacobian on the way."""
+    atoms = expanded(tiny_cube, nu, strain=0.0)
+    faces = (tiny_cube.positions[:, 0] < 0.4) | (tiny_cube.positions[:, 0] > tiny_cube.box[0] - 0.4)
+    atoms.set_constraint(FixAtoms(mask=faces))
+    atoms.positions[faces, 0] *= 0.85
+    scale = spring_force_scale(atoms)
+    opt = MSMNewton(atoms, logfile=None)
+    shifts = []
+    opt.attach(lambda: shifts.append(opt.shift))
+    assert opt.run(fmax=1e-10 * scale, steps=200)
+    assert max(shifts) > 0 and opt.shift == 0.0  # it left pure Newton and came back
+    assert max_force(atoms) <= 1e-10 * scale
+    free = np.repeat(~faces, 3)
+    H = atoms.calc.get_hessian(atoms, format="dense")[np.ix_(free, free)]
+    assert np.linalg.eigvals(H).real.min() > 0  # a stable equilibrium, not a saddle
+
+
 def _chain_atoms():
     """A fixed node 0 with a straight free chain 0-1-2 hanging off it, node 2 pulled outwards."""
     atoms = Atoms("X3", positions=[[0, 0, 0], [1, 0, 0], [2.1, 0, 0]])
@@ -224,7 +243,8 @@ def test_isolated_free_node_is_floppy(tiny_cube):
 
 def test_failed_linear_solve_raises(tiny_cube):
     atoms = expanded(tiny_cube, 0.3, held=held_layer(tiny_cube, 0.4))
-    with pytest.raises(ConvergenceError, match="linear solve failed") as error:
+    with pytest.raises(ConvergenceError, match="no step lowers the force norm .* BiCGSTAB reached relative residual 1 "
+                                               "after 0 iterations") as error:
         MSMNewton(atoms, logfile=None, max_linear_iterations=0).run(fmax=1e-8)
     assert isinstance(error.value, RuntimeError)
 
