@@ -150,8 +150,10 @@ def relaxation_table(scene, quick):
 
 def lammps_rows(scene, row, newton_times):
     for ftol in (1e-6, 1e-8):
-        try:
-            positions, seconds, iterations = lammps_relax(scene, ftol * scene.force_scale)
+        try:  # best of 3, like the Newton rows
+            runs = [lammps_relax(scene, ftol * scene.force_scale) for _ in range(3)]
+            positions, _, iterations = runs[0]
+            seconds = min(run[1] for run in runs)
         except (ImportError, OSError) as error:
             print(f"{'LAMMPS CG':>22}  skipped: the lammps package is not usable here ({error}); "
                   f"pip install lammps (its wheel needs MPICH's libmpi.so.12)")
