@@ -11,6 +11,8 @@ import numpy as np
 
 from .jacobian import hessian_product
 
+CONVERGED, STALLED, NEGATIVE_CURVATURE, BREAKDOWN = 0, 1, 2, 3  # Krylov exit states
+
 
 @numba.njit(cache=True)
 def _blocks_times(M_f33, y_f3, out_f3):
@@ -51,9 +53,6 @@ def _axpy(alpha, x, y):
     for i in range(x.shape[0]):
         for c in range(3):
             y[i, c] += alpha * x[i, c]
-
-
-CONVERGED, STALLED, NEGATIVE_CURVATURE, BREAKDOWN = 0, 1, 2, 3
 
 
 @numba.njit(cache=True)
@@ -159,7 +158,8 @@ def _block_jacobi(P_f33, H_f33, out_f33):
 
 def norm(x_f3):
     """Euclidean norm of a (F, 3) array (compiled; no BLAS threads)."""
-    return float(np.sqrt(_dot(np.ascontiguousarray(x_f3, dtype=np.float64), np.ascontiguousarray(x_f3, dtype=np.float64))))
+    x_f3 = np.ascontiguousarray(x_f3, dtype=np.float64)
+    return float(np.sqrt(_dot(x_f3, x_f3)))
 
 
 class SingularBlockError(ArithmeticError):
@@ -176,7 +176,8 @@ def solve_newton_system(lin, free_f, P_f33, f_f3, rtol, maxiter, shift=0.0):
     Block-Jacobi preconditioned CG when H is symmetric (D = 0), BiCGSTAB otherwise.
     Returns (dx_f3, iterations, relative residual, failure): failure is None when dx
     is usable (residual below 0.5, and y.(H + s)y > 0 for every search direction y:
-    an indefinite symmetric part stops the solve), else the reason.  SingularBlockError if a node block cannot be inverted.
+    an indefinite symmetric part stops the solve), else the reason.
+    SingularBlockError if a node block cannot be inverted.
     """
     n = lin.n_nodes
     P_f33 = np.ascontiguousarray(P_f33, dtype=np.float64)
@@ -188,7 +189,8 @@ def solve_newton_system(lin, free_f, P_f33, f_f3, rtol, maxiter, shift=0.0):
     op_args = (free_f, P_f33, lin.args(), float(shift), np.zeros((n, 3)), np.empty((n, 3)), np.empty(n))
     b_f3 = np.ascontiguousarray(f_f3, dtype=np.float64)
     method = "CG" if lin.D == 0.0 else "BiCGSTAB"
-    dx_f3, iterations, status = (_pcg if lin.D == 0.0 else _bicgstab)(b_f3, M_f33, float(rtol), int(maxiter), op_args)
+    solver = _pcg if lin.D == 0.0 else _bicgstab
+    dx_f3, iterations, status = solver(b_f3, M_f33, float(rtol), int(maxiter), op_args)
     check_f3 = np.empty_like(b_f3)
     _operator(dx_f3, *op_args, check_f3)
     residual = norm(check_f3 - b_f3) / norm(b_f3)

@@ -134,9 +134,10 @@ class MSMNewton(Optimizer):
             self._held = P_n33
         rtol = self._forcing(norm)
         for _ in range(self.max_retries + 1):
+            tried = self.shift
             try:
                 dx_f3, iterations, _, failure = solve_newton_system(
-                    lin, free, P_f33, f_f3, rtol, self.max_linear_iterations, self.shift)
+                    lin, free, P_f33, f_f3, rtol, self.max_linear_iterations, tried)
             except SingularBlockError as error:
                 raise ConvergenceError(f"the network is floppy: {error} (springs of zero stiffness?)") from None
             self.linear_iterations += iterations
@@ -150,7 +151,7 @@ class MSMNewton(Optimizer):
         atoms.set_positions(x_n3)
         raise ConvergenceError(
             f"no step lowers the force norm {norm:.3g} at step {self.nsteps}, even with the shift "
-            f"s = {self.shift / 10:.3g} eV/Å^2 (last try: {failure}); the Jacobian is singular or indefinite here "
+            f"s = {tried:.3g} eV/Å^2 (last try: {failure}); the Jacobian is singular or indefinite here "
             f"(a floppy mode or a mechanical instability)")
 
     def _forcing(self, norm):
