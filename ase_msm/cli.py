@@ -6,7 +6,11 @@ import time
 
 from .material import Material
 from .network import random_network
-from .scenes import relax_expanded_cube
+from .scenes import cube_scene, relax_expanded_cube
+
+CUBE_COLUMNS = [("mean_sigma_scaled", "<s22>s"), ("mean_sigma_relaxed", "<s22>r"),
+                ("Delta_t_eps_relaxed", "Dt_e22"), ("Delta_t_sigma_relaxed", "Dt_s22"),
+                ("Delta_sigma_relaxed", "D_s22"), ("Delta_r_sigma", "Dr_s22")]
 
 
 def _demo(args):
@@ -28,6 +32,28 @@ def _demo(args):
     return 0 if report["converged"] else 1
 
 
+def _cube(args):
+    import numpy as np
+
+    material = Material(K=args.K, nu=args.nu)
+    print(f"cube scene (Section 4): K={args.K}, nu={args.nu}, strain {args.strain}, seeds {args.seeds}")
+    header = f"{'rule':>4} {'seed':>4} " + " ".join(f"{label:>8}" for _, label in CUBE_COLUMNS) + f" {'t_relax':>7}"
+    print(header)
+    for rule in args.rules:
+        rows = []
+        for seed in args.seeds:
+            network = random_network(seed=seed)
+            report = cube_scene(network, material, rule=rule, strain=args.strain, fmax=args.fmax)
+            rows.append([report[key] for key, _ in CUBE_COLUMNS])
+            print(f"{rule:>4} {seed:4d} " + " ".join(f"{v:8.4f}" for v in rows[-1]) + f" {report['times']['relax']:7.2f}")
+        if len(rows) > 1:
+            rows = np.array(rows)
+            print(f"{rule:>4} mean " + " ".join(f"{v:8.4f}" for v in rows.mean(0)))
+            print(f"{rule:>4}  std " + " ".join(f"{v:8.4f}" for v in rows.std(0, ddof=1)))
+    print(f"theory: s22 = {report['theory_sigma']:.4f} (3 K eps / (1 + eps)^2), e22 = {report['theory_eps']}")
+    return 0
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="ase-msm", description="Disordered mass-spring models (Kot 2021) for ASE")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -37,6 +63,14 @@ def main(argv=None):
     demo.add_argument("--output", default="cube.traj")
     demo.add_argument("--overwrite", action="store_true", help="replace an existing --output file")
     demo.set_defaults(run=_demo)
+    cube = sub.add_parser("cube", help="the Section 4 cube scene: Hardy sigma_22, eps_22 along (x, 5, 5)")
+    cube.add_argument("--rules", nargs="+", default=["k", "kL"], choices=["k", "kL"])
+    cube.add_argument("--seeds", nargs="+", type=int, default=[1])
+    cube.add_argument("--K", type=float, default=100.0)
+    cube.add_argument("--nu", type=float, default=0.25)
+    cube.add_argument("--strain", type=float, default=0.01)
+    cube.add_argument("--fmax", type=float, default=1e-6)
+    cube.set_defaults(run=_cube)
     args = parser.parse_args(argv)
     return args.run(args)
 

@@ -7,6 +7,7 @@ from ase.io import Trajectory
 from ase.optimize import FIRE
 
 from .calculator import MSMCalculator
+from .hardy import HardyProbes, default_radius, node_probes, von_mises
 from .material import Material
 from .network import random_network
 
@@ -68,3 +69,117 @@ def relax_expanded_cube(network=None, material=None, rule="k", strain=0.01, fmax
                   fmax=float(np.max(np.linalg.norm(atoms.get_forces(), axis=1))),
                   sigma_relaxed=bulk_stress(), atoms=atoms)
     return report
+
+
+def deviation(values, reference=None):
+    """Eq. 17 (reference None: about the mean) or Eqs 18-19 (about ``reference``): an RMS."""
+    values = np.asarray(values, dtype=np.float64)
+    reference = values.mean() if reference is None else reference
+    return float(np.sqrt(np.mean((values - reference) ** 2)))
+
+
+def line_points(network, radius, count=61, axis=0, through=None):
+    """Probe centres on the line along ``axis`` through the box centre, one probe radius
+    plus ``cutoff`` clear of the border (the paper omits the border region)."""
+    through = network.box / 2 if through is None else np.asarray(through, dtype=np.float64)
+    margin = network.cutoff + radius
+    points = np.repeat(through[None, :], count, axis=0)
+    points[:, axis] = np.linspace(margin, network.box[axis] - margin, count)
+    return points
+
+
+def cube_scene(network=None, material=None, rule="k", springs=None, strain=0.01, component=1,
+               optimizer=None, fmax=1e-6, logfile=None, trajectory=None, extxyz=None):
+    """Section 4, Figures 4-5: expand the cube uniformly, hold the non-inner nodes, relax,
+    and read Hardy stress and strain along the line (x, L/2, L/2).
+
+    ``component`` is the Voigt index of the sampled sigma and eps (1: the paper's 22).
+    ``springs`` overrides the Eq. 15 table built with ``rule``.  Optional files:
+    ``trajectory`` (the scaled and the relaxed frame, for ase gui) and ``extxyz`` (the
+    relaxed frame with per-node arrays hardy_sigma, von_mises and displacement, which ase
+    gui can colour by; computed only when asked for).  Returns a report dict with the
+    profiles, Delta, Delta_t and Delta_r (Eqs 17-19), means and the time of each step.
+    """
+    trajectory = None if trajectory is None else _fresh_path(trajectory)
+    extxyz = None if extxyz is None else _fresh_path(extxyz)
+    clock = _Clock()
+    network = random_network(seed=1) if network is None else network
+    material = Material(K=100.0, nu=0.25) if material is None else material
+    clock.lap("network")
+    springs = network.with_stiffness(material, rule) if springs is None else springs
+    clock.lap("stiffness")
+    radius = default_radius(springs.rest_length_p)
+    probes = HardyProbes(line_points(network, radius), network.positions, springs.pairs_p2, radius)
+    clock.lap("probes")
+    atoms = network.atoms
+    atoms.calc = MSMCalculator(springs, material=material)
+    expand(atoms, strain)
+    scaled = _profiles(probes, atoms, component)
+    scaled_positions = atoms.positions.copy()
+    clock.lap("scaled")
+    opt = (optimizer or FIRE)(atoms, logfile=logfile)
+    converged = opt.run(fmax=fmax, steps=100_000)
+    clock.lap("relax")
+    relaxed = _profiles(probes, atoms, component)
+    clock.lap("measure")
+    stress0, strain0 = uniform_expansion_theory(material, strain), strain
+    report = dict(rule=rule, nodes=len(network), springs=len(springs), x=probes.points_m3[:, 0],
+                  theory_sigma=stress0, theory_eps=strain0, steps=opt.nsteps, converged=bool(converged),
+                  sigma_scaled=scaled[0], eps_scaled=scaled[1], sigma_relaxed=relaxed[0], eps_relaxed=relaxed[1])
+    for state, (sigma, eps) in (("scaled", scaled), ("relaxed", relaxed)):
+        report[f"mean_sigma_{state}"] = float(sigma.mean())
+        report[f"mean_eps_{state}"] = float(eps.mean())
+        report[f"Delta_sigma_{state}"] = deviation(sigma)
+        report[f"Delta_eps_{state}"] = deviation(eps)
+        report[f"Delta_t_sigma_{state}"] = deviation(sigma, stress0)
+        report[f"Delta_t_eps_{state}"] = deviation(eps, strain0)
+    report["Delta_r_sigma"] = deviation(relaxed[0] - scaled[0], 0.0)
+    report["Delta_r_eps"] = deviation(relaxed[1] - scaled[1], 0.0)
+    if trajectory is not None:
+        _write_frames(trajectory, atoms, scaled_positions)
+    if extxyz is not None:
+        _write_extxyz(extxyz, network, atoms, scaled_positions, radius)
+        clock.lap("extxyz")
+    report["times"] = clock.laps
+    return report
+
+
+class _Clock:
+    def __init__(self):
+        self.laps, self._last = {}, time.perf_counter()
+
+    def lap(self, name):
+        now = time.perf_counter()
+        self.laps[name], self._last = now - self._last, now
+
+
+def _profiles(probes, atoms, component):
+    return probes.stress(atoms)[:, component], probes.strain(atoms.positions)[:, component]
+
+
+def _fresh_path(path):
+    path = os.fspath(path)
+    if os.path.exists(path):
+        raise FileExistsError(f"{path} exists; remove it or choose another name")
+    return path
+
+
+def _write_frames(path, atoms, scaled_positions):
+    relaxed = atoms.positions.copy()
+    with Trajectory(path, "w", atoms) as traj:
+        atoms.positions = scaled_positions
+        traj.write(atoms)
+        atoms.positions = relaxed
+        traj.write(atoms)
+
+
+def _write_extxyz(path, network, atoms, scaled_positions, radius):
+    from ase.io import write
+
+    stress_n6 = node_probes(network, radius).stress(atoms)
+    frame = atoms.copy()
+    frame.calc = None
+    frame.set_array("hardy_sigma_22", stress_n6[:, 1])
+    frame.set_array("von_mises", von_mises(stress_n6))
+    frame.set_array("displacement", atoms.positions - scaled_positions)
+    write(path, frame, format="extxyz")
