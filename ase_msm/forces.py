@@ -19,6 +19,9 @@ forces are *not* the gradient of any energy (their Jacobian is not symmetric) an
 is only a report.  ``compiled_kernel`` (numba) and ``reference_kernel`` (numpy)
 compute the same thing; the tests check one against the other.
 """
+import copy
+import functools
+
 import numba
 import numpy as np
 
@@ -36,10 +39,23 @@ class SpringArrays:
         self.inv_L0_p = 1.0 / self.L0_p
         degree_n = springs.degree_n
         self.inv_degree_n = np.divide(1.0, degree_n, out=np.zeros(self.n_nodes), where=degree_n > 0)
-        kl2_n = np.bincount(self.a_p, self.k_p * self.L0_p**2, self.n_nodes)
-        kl2_n += np.bincount(self.b_p, self.k_p * self.L0_p**2, self.n_nodes)
-        # <k L0^2>_n * b_n, the denominator of the dispersive energy (without D)
-        self.kl2_sum_n = kl2_n
+
+    @functools.cached_property
+    def kl2_sum_n(self):
+        """<k L0^2>_n * b_n, the denominator of the dispersive energy (without D)."""
+        kl2_p = self.k_p * self.L0_p**2
+        return np.bincount(self.a_p, kl2_p, self.n_nodes) + np.bincount(self.b_p, kl2_p, self.n_nodes)
+
+    def with_stiffness(self, k_p):
+        """The same springs with stiffnesses ``k_p`` (any sign, unvalidated: tuning feeds
+        search directions through the kernel, whose forces are linear in k)."""
+        k_p = np.ascontiguousarray(k_p, dtype=np.float64)
+        if k_p.shape != self.L0_p.shape:
+            raise ValueError(f"k_p has shape {k_p.shape}, expected {self.L0_p.shape}")
+        other = copy.copy(self)
+        other.__dict__.pop("kl2_sum_n", None)
+        other.k_p = k_p
+        return other
 
 
 @numba.njit(cache=True, error_model="numpy")
