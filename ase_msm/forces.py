@@ -46,15 +46,19 @@ class SpringArrays:
         kl2_p = self.k_p * self.L0_p**2
         return np.bincount(self.a_p, kl2_p, self.n_nodes) + np.bincount(self.b_p, kl2_p, self.n_nodes)
 
-    def with_stiffness(self, k_p):
-        """The same springs with stiffnesses ``k_p`` (any sign, unvalidated: tuning feeds
-        search directions through the kernel, whose forces are linear in k)."""
-        k_p = np.ascontiguousarray(k_p, dtype=np.float64)
-        if k_p.shape != self.L0_p.shape:
-            raise ValueError(f"k_p has shape {k_p.shape}, expected {self.L0_p.shape}")
+    def replace(self, stiffness=None, rest_length=None):
+        """The same springs with other k_p and/or L0_p, unvalidated (k of any sign: tuning
+        feeds search directions through the kernel, whose forces are linear in k)."""
         other = copy.copy(self)
         other.__dict__.pop("kl2_sum_n", None)
-        other.k_p = k_p
+        for name, value in (("k_p", stiffness), ("L0_p", rest_length)):
+            if value is not None:
+                value = np.ascontiguousarray(value, dtype=np.float64)
+                if value.shape != self.L0_p.shape:
+                    raise ValueError(f"{name} has shape {value.shape}, expected {self.L0_p.shape}")
+                setattr(other, name, value)
+        if rest_length is not None:
+            other.inv_L0_p = 1.0 / other.L0_p
         return other
 
 

@@ -46,10 +46,10 @@ class TuningReport:
     for D = 0; for D != 0 the same ratio with the kernel's forces and tensions).
     ``stress_error``: per iteration, for kL-tune the relative change of the bulk mean
     virial stress under the pre-strain (0 with ``keep_modulus``); for ikL-tune the RMS
-    over the probes of |sigma_err|_F / sigma0 (Eq. 21).  ``stop_reason``: 'target',
-    'slow' (max relative change < min_change, or no step lowers the objective),
-    'max_iter' or 'closed form'.  ``clamped``: springs at the clamp.  ``stages``:
-    earlier stages (ikL-tune: its kL-tune report).
+    over the probes of |sigma_err|_F / sigma0 (Eq. 21), NaN inside its closing kL stage.
+    ``stop_reason``: 'target', 'slow' (max relative change < min_change, or no step
+    lowers the objective), 'max_iter' or 'closed form'.  ``clamped``: springs at the
+    clamp.  ``stages``: earlier stages (ikL-tune: its first kL-tune).
     """
 
     name: str
@@ -124,12 +124,12 @@ class Prestrain:
         a_p, b_p = springs.pairs_p2.T
         d_p3 = self.positions[b_p] - self.positions[a_p]
         self.L_p = np.linalg.norm(d_p3, axis=1)
-        self.arrays = SpringArrays(springs.replace(rest_length=self.L_p / (1.0 + eps)), D)
+        self.arrays = SpringArrays(springs, D).replace(rest_length=self.L_p / (1.0 + eps))
         self.u_p3 = d_p3 / self.L_p[:, None]
         self.dL_p = self.L_p - self.arrays.L0_p
 
     def response(self, k_p):
-        f_n3, S_p, *_ = compiled_kernel(self.positions, self.arrays.with_stiffness(k_p))
+        f_n3, S_p, *_ = compiled_kernel(self.positions, self.arrays.replace(stiffness=k_p))
         return f_n3, S_p
 
     def adjoint(self, y_n3, z_p=0.0):
@@ -183,7 +183,10 @@ class ForceBalance:
         return r * self.w_n[:, None], 0.0
 
     def score(self, state):
-        return _balance_score(state.f_n3, self.scale(state.S_p), self.inner)
+        """The force-balance score of a state, computed once per state."""
+        if state.score is None:
+            state.score = _balance_score(state.f_n3, self.scale(state.S_p), self.inner)
+        return state.score
 
 
 class ProbeStress:
@@ -260,6 +263,7 @@ class _State:
     f_n3: np.ndarray
     S_p: np.ndarray
     residual: list
+    score: float = None
 
 
 def _dot(xs, ys):
@@ -331,15 +335,15 @@ class _Descent:
         g_s = self.k_ref * self.prestrain.adjoint(y_n3, z_p)
         k = state.k_p
         free = ~(((k <= self.lo) & (g_s > 0)) | ((k >= self.hi) & (g_s < 0)))
-        steepest = self._constrain(-g_s * free, free)
+        steepest = self.constrain(-g_s * free, free)
         if self.options.method != "cg" or self.previous is None:
             return steepest, steepest
         p_old, d_old = self.previous
         beta = max(0.0, _vdot(steepest, steepest - p_old) / _vdot(p_old, p_old))
-        conjugate = self._constrain(steepest + beta * d_old * free, free)
+        conjugate = self.constrain(steepest + beta * d_old * free, free)
         return steepest, conjugate if _vdot(conjugate, steepest) > 0 else steepest
 
-    def _constrain(self, d_s, free):
+    def constrain(self, d_s, free):
         if self.keep_c is None:
             return d_s
         v = self.k_ref * self.keep_c * free
@@ -379,7 +383,7 @@ class _PaperStep:
         for end, probe_p, coef_p in zip((arrays.a_p, arrays.b_p), self.probe_2p, self.coef_2p):
             has = np.flatnonzero(probe_p >= 0)
             bond = np.asarray(stress.bonds[probe_p[has], has]).ravel()
-            # u (x) u = -Q / L, so the contraction carries 1 / L^3 with Q
+            # Q = -L u (x) u: dividing by L^2 leaves Eq. 23's 1 / (eps L L0) = 1 / (dL L)
             coef_p[has] = (step * arrays.inv_degree_n[end[has]] * stress.volume
                            / (bond * prestrain.dL_p[has] * prestrain.L_p[has] ** 2))
         self.Qw_p6 = stress.Q_p6 * VOIGT_WEIGHT
@@ -393,7 +397,7 @@ class _PaperStep:
         for probe_p, coef_p in zip(self.probe_2p, self.coef_2p):
             has = probe_p >= 0
             dk[has] += coef_p[has] * np.einsum("pc,pc->p", self.Qw_p6[has], error_m6[probe_p[has]])
-        dk = self.k_ref * self.kl._constrain(dk / self.k_ref, np.ones(dk.shape, bool))
+        dk = self.k_ref * self.kl.constrain(dk / self.k_ref, np.ones(dk.shape, bool))
         moved = self.kl.state(self.kl.clip(old.k_p + dk))
         balanced = self.kl.advance(moved) or moved
         return self.full.state(balanced.k_p, balanced.f_n3, balanced.S_p)
@@ -487,11 +491,16 @@ def _run(name, springs, descent, k_start, options, score, error, logfile, callba
 
 
 def _prestrain(network, springs, D, options):
-    """The pre-strain, its force-balance term, the Eq. 15 weights to keep, the start tensions."""
+    """The pre-strain, its force-balance term, the Eq. 15 weights to keep and the start's
+    relative change of bulk mean stress (-sum S_p L_p over bulk springs)."""
     prestrain = Prestrain(network, springs, D, options.eps)
     S0_p = prestrain.response(np.asarray(springs.stiffness_p))[1]
-    keep_c = prestrain.L_p**2 * network.bulk_springs() if options.keep_modulus else None
-    return prestrain, ForceBalance(prestrain, network.inner, S0_p), keep_c, S0_p
+    bulk_p = network.bulk_springs()
+    keep_c = prestrain.L_p**2 * bulk_p if options.keep_modulus else None
+    lever_p = prestrain.L_p * bulk_p
+    trace0 = _vdot(S0_p, lever_p)
+    shift = lambda state: _vdot(state.S_p, lever_p) / trace0 - 1.0  # noqa: E731
+    return prestrain, ForceBalance(prestrain, network.inner, S0_p), keep_c, S0_p, shift
 
 
 def _kl_stage(name, springs, prestrain, balance, k_start, options, keep_c, error, logfile, callback, first=0):
@@ -522,11 +531,9 @@ def kl_tune(network, springs, material=None, *, D=None, eps=EPS, clamp=CLAMP, ta
     """
     _check_table(network, springs)
     options = Options(eps, clamp, target, min_change, max_iter, keep_modulus, method)
-    prestrain, balance, keep_c, S0_p = _prestrain(network, springs, _dispersion(material, D), options)
-    lever_p = prestrain.L_p * network.bulk_springs()  # bulk mean stress ~ -sum S_p L_p
-    trace0 = _vdot(S0_p, lever_p)
-    return _kl_stage("kL-tune", springs, prestrain, balance, springs.stiffness_p, options, keep_c,
-                     lambda state: _vdot(state.S_p, lever_p) / trace0 - 1.0, logfile, callback)
+    prestrain, balance, keep_c, _, shift = _prestrain(network, springs, _dispersion(material, D), options)
+    return _kl_stage("kL-tune", springs, prestrain, balance, springs.stiffness_p, options, keep_c, shift,
+                     logfile, callback)
 
 
 def probe_nodes(network, radius):
@@ -566,11 +573,9 @@ def ikl_tune(network, springs, material, *, eps=EPS, clamp=CLAMP, target=TARGET,
     probe_n = probe_nodes(network, radius)
     if not probe_n.any():
         raise ValueError(f"radius={radius!r}: no inner node has its whole probe sphere inside the box")
-    prestrain, balance, keep_c, S0_p = _prestrain(network, springs, material.D, options)
-    lever_p = prestrain.L_p * network.bulk_springs()
-    trace0 = _vdot(S0_p, lever_p)
+    prestrain, balance, keep_c, S0_p, shift = _prestrain(network, springs, material.D, options)
     tuned, kl_report = _kl_stage("kL-tune", springs, prestrain, balance, springs.stiffness_p, kl_options, keep_c,
-                                 lambda state: _vdot(state.S_p, lever_p) / trace0 - 1.0, logfile, callback)
+                                 shift, logfile, callback)
     bonds = bond_matrix(network.positions[probe_n], network.positions, springs.pairs_p2, radius)
     stress = ProbeStress(prestrain, bonds, 4.0 / 3.0 * np.pi * radius**3, target_stress(material, options.eps),
                          1.0 / np.count_nonzero(probe_n))
@@ -584,10 +589,11 @@ def ikl_tune(network, springs, material, *, eps=EPS, clamp=CLAMP, target=TARGET,
                             lambda state: stress.error(state.residual[-1]), logfile, callback, first=first,
                             stop_on_target=False)
     table, final = _kl_stage("ikL-tune", springs, prestrain, balance, stressed.stiffness_p, kl_options, keep_c,
-                             lambda state: stress.error(stress.residual(state.f_n3, state.S_p)), logfile,
-                             callback, first=first + report.iterations)
+                             lambda state: np.nan, logfile, callback, first=first + report.iterations)
     report.s_kl += final.s_kl[1:]
     report.stress_error += final.stress_error[1:]
+    if final.iterations:  # the closing stage logs no stress error (a bond-matrix pass each); its end does
+        report.stress_error[-1] = stress.error(stress.residual(*prestrain.response(table.stiffness_p)))
     report.iterations += final.iterations
     report.stop_reason, report.clamped, report.stages = final.stop_reason, final.clamped, (kl_report,)
     report.seconds = time.perf_counter() - t0

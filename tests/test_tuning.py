@@ -63,6 +63,8 @@ def test_kl_tune_lowers_score_monotonically_within_the_clamp(cube5, tuned5):
     assert tuning.kl_score(cube5, springs) == pytest.approx(history[-1], rel=1e-9)  # D = 0: Eq. 20
     ratio = springs.stiffness_p / start.stiffness_p
     assert np.all(np.abs(ratio - 1) <= tuning.CLAMP * (1 + 1e-12))
+    plain, plain_report = tuning.kl_tune(cube5, start, MAT, method="descent")
+    assert np.all(np.diff(plain_report.s_kl) < 0) and plain_report.iterations > report.iterations
     tight, tight_report = tuning.kl_tune(cube5, start, MAT, clamp=0.05)
     ratio = tight.stiffness_p / start.stiffness_p
     assert tight_report.clamped > 0 and np.all(np.abs(ratio - 1) <= 0.05 * (1 + 1e-12))
@@ -100,8 +102,8 @@ def test_tuned_network_barely_relaxes(cube5, tuned5):
     start, springs, _ = tuned5
     moved_start, dsigma_start = relax(cube5, start)
     moved, dsigma = relax(cube5, springs)
-    assert moved < 0.1 * moved_start
-    assert dsigma < 0.05 * dsigma_start
+    assert moved < 0.03 * moved_start
+    assert dsigma < 0.01 * dsigma_start
 
 
 def test_returned_table_is_new_and_valid(cube5, tuned5):
@@ -189,7 +191,7 @@ def test_paper_update_is_clamped_and_valid(cube5):
     start = cube5.with_stiffness(MAT, "kL")
     springs, report = tuning.ikl_tune(cube5, start, MAT, update="paper", step=0.1, max_iter=3)
     assert np.all(np.abs(springs.stiffness_p / start.stiffness_p - 1) <= tuning.CLAMP * (1 + 1e-12))
-    assert report.s_kl[-1] < tuning.TARGET and np.all(np.isfinite(report.stress_error))
+    assert report.s_kl[-1] < tuning.TARGET and np.isfinite(report.stress_error[-1])
 
 
 def test_variants(cube5):
@@ -251,3 +253,18 @@ def test_bad_inputs_raise(cube5, small_random):
         tuning.kl_tune(cube5, cube5.springs, MAT, D=0.0)
     with pytest.raises(ValueError, match="material=0.3 is not a Material"):
         tuning.kl_tune(cube5, cube5.springs, 0.3)
+
+
+def test_spring_arrays_replace_is_a_new_table(small_random):
+    """SpringArrays.replace (tuning's cheap path) gives what a rebuilt table gives."""
+    rng = np.random.default_rng(2)
+    springs = small_random.springs
+    k, L0 = rng.uniform(1, 2, len(springs)), springs.rest_length_p * rng.uniform(0.95, 1.05, len(springs))
+    fast = tuning.SpringArrays(springs, 0.3).replace(stiffness=k, rest_length=L0)
+    slow = tuning.SpringArrays(springs.replace(stiffness=k, rest_length=L0), 0.3)
+    x = small_random.positions * 1.01
+    for a, b in zip(tuning.compiled_kernel(x, fast)[:4], tuning.compiled_kernel(x, slow)[:4]):
+        assert np.array_equal(a, b)
+    assert np.array_equal(fast.kl2_sum_n, slow.kl2_sum_n)
+    with pytest.raises(ValueError, match="k_p has shape"):
+        fast.replace(stiffness=k[:-1])
