@@ -518,9 +518,9 @@ def kl_tune(network, springs, material=None, *, D=None, eps=EPS, clamp=CLAMP, ta
     Rest lengths are shortened to L / (1 + eps) at the network's positions and the
     descent minimises sum over inner nodes of |f_n|^2 / w_n^2 (w_n = sum |S_b| at the
     start; f_n from ``forces.compiled_kernel`` with the dispersion of ``material`` or
-    ``D``, default 0).  Its gradient over k_p is minus the projection onto the spring of
-    the weighted residual forces on p's inner end nodes, times (L - L0): a spring that
-    pulls its inner end too hard softens.  Each k stays within (1 +- clamp) of its
+    ``D``, default 0).  Its gradient over k_p (D = 0) is (L - L0) (r_a - r_b) . u_p,
+    r = f / w^2 on p's inner end nodes, u_p from a to b: a spring that pulls its inner
+    end too hard softens.  Each k stays within (1 +- clamp) of its
     start value; each iteration lowers S_kL; the loop stops at S_kL < ``target`` or when
     no k changes by more than ``min_change`` of its start value.  ``method``: 'cg'
     (default) or 'descent' (plain steepest descent, 2-3x more iterations).

@@ -6,6 +6,7 @@ import pytest
 from ase.optimize import FIRE
 
 from ase_msm import Material, MSMCalculator, Network, SpringTable, random_network, tuning
+from ase_msm.forces import SpringArrays, compiled_kernel, spring_virials
 from ase_msm.hardy import HardyProbes, default_radius
 from ase_msm.scenes import expand
 
@@ -164,7 +165,7 @@ def test_prestrain_stress_target_on_the_lattice(lattice):
     _, S = prestrain.response(springs.stiffness_p)
     lo, hi = lattice.bulk_region()
     bulk = lattice.bulk_springs()
-    sigma = tuning.spring_virials(lattice.positions, prestrain.arrays, S, prestrain.L_p)[bulk].sum(0) / np.prod(hi - lo)
+    sigma = spring_virials(lattice.positions, prestrain.arrays, S, prestrain.L_p)[bulk].sum(0) / np.prod(hi - lo)
     assert np.allclose(sigma[:3], tuning.target_stress(MAT, 0.02), rtol=1e-12)
     assert np.allclose(sigma[3:], 0, atol=1e-12)
 
@@ -260,10 +261,10 @@ def test_spring_arrays_replace_is_a_new_table(small_random):
     rng = np.random.default_rng(2)
     springs = small_random.springs
     k, L0 = rng.uniform(1, 2, len(springs)), springs.rest_length_p * rng.uniform(0.95, 1.05, len(springs))
-    fast = tuning.SpringArrays(springs, 0.3).replace(stiffness=k, rest_length=L0)
-    slow = tuning.SpringArrays(springs.replace(stiffness=k, rest_length=L0), 0.3)
+    fast = SpringArrays(springs, 0.3).replace(stiffness=k, rest_length=L0)
+    slow = SpringArrays(springs.replace(stiffness=k, rest_length=L0), 0.3)
     x = small_random.positions * 1.01
-    for a, b in zip(tuning.compiled_kernel(x, fast)[:4], tuning.compiled_kernel(x, slow)[:4]):
+    for a, b in zip(compiled_kernel(x, fast)[:4], compiled_kernel(x, slow)[:4]):
         assert np.array_equal(a, b)
     assert np.array_equal(fast.kl2_sum_n, slow.kl2_sum_n)
     with pytest.raises(ValueError, match="k_p has shape"):
