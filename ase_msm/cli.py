@@ -6,9 +6,9 @@ import time
 
 from .material import Material
 from .network import random_network
-from .scenes import cube_scene, relax_expanded_cube
+from .scenes import VARIANT_METRICS, compare_variants, cube_scene, plot_variants, relax_expanded_cube
 
-CUBE_COLUMNS = [("mean_sigma_scaled", "<s22>s"), ("mean_sigma_relaxed", "<s22>r"),
+CUBE_COLUMNS = [("S_kL", "S_kL"), ("mean_sigma_scaled", "<s22>s"), ("mean_sigma_relaxed", "<s22>r"),
                 ("Delta_t_eps_relaxed", "Dt_e22"), ("Delta_t_sigma_relaxed", "Dt_s22"),
                 ("Delta_sigma_relaxed", "D_s22"), ("Delta_r_sigma", "Dr_s22")]
 
@@ -54,6 +54,33 @@ def _cube(args):
     return 0
 
 
+def _variants(args):
+    import numpy as np
+
+    if args.plot and os.path.exists(args.plot):
+        sys.exit(f"ase-msm: {args.plot} exists; remove it or choose --plot")
+    material = Material(K=100.0, nu=0.25)
+    print("Figures 11-13: the cube scene for the four variants (K=100, nu=0.25, 1 % expansion)")
+    print(f"{'variant':>9} {'seed':>4} {'S_kL':>8} " + " ".join(f"{m[:13]:>13}" for m in VARIANT_METRICS)
+          + f" {'t_tune s':>8} {'t_relax s':>9}")
+    by_seed = []
+    for seed in args.seeds:
+        reports = compare_variants(random_network(seed=seed), material)
+        by_seed.append(reports)
+        for name, r in reports.items():
+            print(f"{name:>9} {seed:4d} {r['S_kL']:8.5f} " + " ".join(f"{r[m]:13.5f}" for m in VARIANT_METRICS)
+                  + f" {r['t_tuning']:8.3f} {r['times']['relax']:9.2f}")
+    if len(by_seed) > 1:
+        for name in by_seed[0]:
+            values = np.array([[r[name][m] for m in VARIANT_METRICS] for r in by_seed])
+            print(f"{name:>9} mean {'':8} " + " ".join(f"{v:13.5f}" for v in values.mean(0)))
+    print("paper: kL const Dt_eps 0.0023, Dr_sigma 0.4, Dt_sigma 0.17; ikL-tune Delta sigma 0.067")
+    if args.plot:
+        plot_variants(by_seed, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="ase-msm", description="Disordered mass-spring models (Kot 2021) for ASE")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -71,6 +98,10 @@ def main(argv=None):
     cube.add_argument("--strain", type=float, default=0.01)
     cube.add_argument("--fmax", type=float, default=1e-6)
     cube.set_defaults(run=_cube)
+    var = sub.add_parser("variants", help="Figures 11-13: k const, kL const, kL-tune, ikL-tune on the cube")
+    var.add_argument("--seeds", nargs="+", type=int, default=[1])
+    var.add_argument("--plot", default="variants.png", help="bar plot (needs matplotlib); '' for none")
+    var.set_defaults(run=_variants)
     args = parser.parse_args(argv)
     return args.run(args)
 

@@ -10,6 +10,7 @@ from .calculator import MSMCalculator
 from .hardy import HardyProbes, default_radius, node_probes, von_mises
 from .material import Material
 from .network import random_network
+from .tuning import kl_score, variants
 
 
 def uniform_expansion_theory(material, strain):
@@ -123,7 +124,8 @@ def cube_scene(network=None, material=None, rule="k", springs=None, strain=0.01,
     relaxed = _profiles(probes, atoms, component)
     clock.lap("measure")
     stress0, strain0 = uniform_expansion_theory(material, strain), strain
-    report = dict(rule=rule, nodes=len(network), springs=len(springs), x=probes.points_m3[:, 0],
+    report = dict(rule=rule, nodes=len(network), springs=len(springs), S_kL=kl_score(network, springs),
+                  x=probes.points_m3[:, 0],
                   theory_sigma=stress0, theory_eps=strain0, steps=opt.nsteps, converged=bool(converged),
                   sigma_scaled=scaled[0], eps_scaled=scaled[1], sigma_relaxed=relaxed[0], eps_relaxed=relaxed[1])
     for state, (sigma, eps) in (("scaled", scaled), ("relaxed", relaxed)):
@@ -183,3 +185,44 @@ def _write_extxyz(path, network, atoms, scaled_positions, radius):
     frame.set_array("von_mises", von_mises(stress_n6))
     frame.set_array("displacement", atoms.positions - scaled_positions)
     write(path, frame, format="extxyz")
+
+
+VARIANT_METRICS = ("Delta_t_eps_relaxed", "Delta_r_sigma", "Delta_t_sigma_relaxed")
+
+
+def compare_variants(network=None, material=None, strain=0.01, fmax=1e-6, logfile=None):
+    """Figures 11-13: the cube scene for k const, kL const, kL-tune and ikL-tune.
+
+    Returns {variant: cube_scene report}, each with ``tuning`` (the TuningReport) and
+    ``t_tuning`` (seconds to build the table) added.
+    """
+    network = random_network(seed=1) if network is None else network
+    material = Material(K=100.0, nu=0.25) if material is None else material
+    reports = {}
+    for name, (springs, tuning) in variants(network, material, logfile=logfile).items():
+        report = cube_scene(network, material, rule=name, springs=springs, strain=strain, fmax=fmax)
+        report.update(tuning=tuning, t_tuning=tuning.seconds)
+        reports[name] = report
+    return reports
+
+
+def plot_variants(reports_by_seed, path):
+    """Bar plot of the VARIANT_METRICS per variant (mean and spread over seeds) to ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(next(iter(reports_by_seed)).keys())
+    labels = {"Delta_t_eps_relaxed": r"$\Delta_t\,\epsilon_{22}$ (Fig. 11)",
+              "Delta_r_sigma": r"$\Delta_r\,\sigma_{22}$ (Fig. 12)",
+              "Delta_t_sigma_relaxed": r"$\Delta_t\,\sigma_{22}$ (Fig. 13)"}
+    fig, axes = plt.subplots(1, len(VARIANT_METRICS), figsize=(12, 3.6))
+    for ax, metric in zip(axes, VARIANT_METRICS):
+        values = np.array([[reports[name][metric] for name in names] for reports in reports_by_seed])
+        ax.bar(names, values.mean(axis=0), yerr=values.std(axis=0) if len(values) > 1 else None, capsize=3)
+        ax.set_title(labels[metric])
+        ax.tick_params(axis="x", labelrotation=20)
+    fig.tight_layout()
+    fig.savefig(_fresh_path(path), dpi=120)
+    plt.close(fig)

@@ -58,3 +58,19 @@ def test_demo_refuses_to_overwrite(tmp_path, monkeypatch):
     with pytest.raises(SystemExit, match="cube.traj exists"):
         main(["demo"])
     assert (tmp_path / "cube.traj").read_bytes() == b"keep me"
+
+
+def test_compare_variants_orders_like_the_paper(tmp_path):
+    """Figures 11-12: kL-tune removes most of the relaxation that k const shows."""
+    from ase_msm.scenes import compare_variants, plot_variants
+
+    network = random_network(box=(7.0, 7.0, 7.0), seed=3)
+    reports = compare_variants(network, Material(K=100.0, nu=0.25))
+    assert list(reports) == ["k const", "kL const", "kL-tune", "ikL-tune"]
+    k, tuned = reports["k const"], reports["kL-tune"]
+    assert tuned["S_kL"] < 0.1 * k["S_kL"]
+    assert tuned["Delta_r_sigma"] < 0.2 * k["Delta_r_sigma"]
+    assert tuned["Delta_t_eps_relaxed"] < 0.2 * k["Delta_t_eps_relaxed"]
+    plot = tmp_path / "v.png"
+    plot_variants([reports], plot)
+    assert plot.stat().st_size > 1000
