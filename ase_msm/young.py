@@ -59,3 +59,29 @@ def block_compression(network=None, material=None, springs=None, rule="kL", stra
     return dict(E=E, E_plain=E_plain, E_theory=material.E, ratio=E / material.E, ratio_plain=E_plain / material.E,
                 plane_forces=forces, springs_per_inner_node=network.springs_per_inner_node,
                 steps=opt.nsteps, converged=bool(converged), t_setup=t1 - t0, t_relax=t2 - t1)
+
+
+CUTOFFS = (0.70, 0.75, 0.80, 0.85, 0.885, 0.95, 1.0)
+
+
+def connectivity_sweep(cutoffs=CUTOFFS, material=None, box=BLOCK, min_dist=0.46, seed=1, strain=-0.01,
+                       variant_names=None, logfile=None):
+    """Figure 14: E / E_theory against the springs per inner node <S>, for the four variants.
+
+    <S> is varied through the spring cutoff at fixed ``min_dist``.  Returns a list of rows
+    (cutoff, <S>, variant, E ratio by Eq. 24, plain F/A ratio, seconds).
+    """
+    from .tuning import variants
+
+    material = Material(K=100.0, nu=0.25) if material is None else material
+    rows = []
+    for cutoff in cutoffs:
+        network = random_network(box=box, min_dist=min_dist, cutoff=cutoff, seed=seed)
+        for name, (springs, tuning) in variants(network, material).items():
+            if variant_names is not None and name not in variant_names:
+                continue
+            report = block_compression(network, material, springs=springs, strain=strain, logfile=logfile)
+            rows.append(dict(cutoff=cutoff, S=network.springs_per_inner_node, variant=name,
+                             ratio=report["ratio"], ratio_plain=report["ratio_plain"],
+                             converged=report["converged"], seconds=tuning.seconds + report["t_relax"]))
+    return rows
