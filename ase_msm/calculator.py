@@ -48,6 +48,8 @@ class MSMCalculator(Calculator):
         self.material = material
         self.volume = volume
         self.min_length_ratio = float(min_length_ratio)
+        if not (0.0 <= self.min_length_ratio < 1.0):
+            raise ValueError(f"min_length_ratio={min_length_ratio!r} must lie in [0, 1)")
         self.arrays = SpringArrays(springs, D)
 
     @property
@@ -68,7 +70,7 @@ class MSMCalculator(Calculator):
         if self.volume is not None:
             return float(self.volume)
         volume = abs(float(np.linalg.det(atoms.cell.array)))
-        if not volume > 0:
+        if not (np.isfinite(volume) and volume > 0):
             raise ValueError("stress needs a volume: the atoms' cell is degenerate; set the cell or pass volume=")
         return volume
 

@@ -31,7 +31,7 @@ class Network:
         if springs.n_nodes != len(positions):
             raise ValueError(f"spring table is for {springs.n_nodes} nodes, the network has {len(positions)}")
         self.box = _check_box(box)
-        self.cutoff = float(cutoff)
+        self.cutoff = _check_cutoff(cutoff)
         self.positions = positions
         self.springs = springs
         self.inner = inner_mask(positions, self.box, self.cutoff) if inner is None else np.asarray(inner, bool)
@@ -114,7 +114,10 @@ class Network:
     def load(cls, path):
         """Read a network written by ``save``; refuses pickles and foreign files."""
         try:
-            with np.load(os.fspath(path), allow_pickle=False) as data:
+            data = np.load(os.fspath(path), allow_pickle=False)
+            if not isinstance(data, np.lib.npyio.NpzFile):  # a bare .npy array
+                raise ValueError("not an .npz archive")
+            with data:
                 arrays = {key: data[key] for key in data.files}
         except (ValueError, OSError, EOFError, zipfile.BadZipFile) as error:
             raise ValueError(f"{path} is not a readable ase_msm network file: {error}") from error
@@ -125,7 +128,7 @@ class Network:
             raise ValueError(f"{path} lacks the arrays {sorted(missing)}")
         springs = SpringTable(arrays["pairs"], arrays["stiffness"], arrays["rest_length"],
                               n_nodes=len(arrays["positions"]))
-        return cls(arrays["positions"], springs, arrays["box"], float(arrays["cutoff"]), arrays["inner"])
+        return cls(arrays["positions"], springs, arrays["box"], arrays["cutoff"], arrays["inner"])
 
 
 def _check_box(box):
@@ -133,6 +136,13 @@ def _check_box(box):
     if box.shape != (3,) or not np.all(np.isfinite(box)) or np.any(box <= 0):
         raise ValueError(f"box={tuple(box)} must be three finite positive lengths")
     return box
+
+
+def _check_cutoff(cutoff):
+    cutoff = np.asarray(cutoff, dtype=np.float64)
+    if cutoff.shape != () or not (np.isfinite(cutoff) and cutoff > 0):
+        raise ValueError(f"cutoff={cutoff.tolist()!r} must be one finite positive length")
+    return float(cutoff)
 
 
 def inner_mask(positions, box, cutoff):
@@ -231,7 +241,11 @@ def random_network(box=(10.0, 10.0, 10.0), min_dist=0.46, cutoff=0.885, seed=0, 
     if not (np.isfinite(cutoff) and cutoff > min_dist):
         raise ValueError(f"cutoff={cutoff!r} must be larger than min_dist={min_dist!r}")
     positions = spatial_order(random_points(box, min_dist, seed, max_rejections), cutoff)
-    return Network(positions, springs_within(positions, box, cutoff), box, cutoff)
+    springs = springs_within(positions, box, cutoff)
+    if len(springs) == 0:
+        raise ValueError(f"box {tuple(np.asarray(box, float).tolist())} holds {len(positions)} node(s) and no spring "
+                         f"for cutoff={cutoff}: it is too small")
+    return Network(positions, springs, box, cutoff)
 
 
 def cubic_lattice_network(shape=(10, 10, 10), spacing=1.0):

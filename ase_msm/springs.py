@@ -33,13 +33,18 @@ class SpringTable:
             raise ValueError(f"pairs must hold integer node indices, got dtype {pairs.dtype}")
         pairs = pairs.astype(np.int64)
         n_springs = len(pairs)
-        stiffness = np.broadcast_to(np.asarray(stiffness, dtype=np.float64), (n_springs,))
+        stiffness = np.asarray(stiffness, dtype=np.float64)
+        if stiffness.shape not in ((), (n_springs,)):
+            raise ValueError(f"stiffness must be one number or have shape ({n_springs},), got {stiffness.shape}")
+        stiffness = np.broadcast_to(stiffness, (n_springs,))
         rest_length = np.asarray(rest_length, dtype=np.float64)
         if rest_length.shape != (n_springs,):
             raise ValueError(f"rest_length must have shape ({n_springs},), got {rest_length.shape}")
         if n_nodes is None:
             n_nodes = int(pairs.max()) + 1 if n_springs else 0
         n_nodes = int(n_nodes)
+        if n_nodes < 0:
+            raise ValueError(f"n_nodes={n_nodes} must be >= 0")
         if n_springs:
             bad = (pairs < 0) | (pairs >= n_nodes)
             if bad.any():

@@ -1,0 +1,50 @@
+"""Guards for the edges of the model: springs turned inside out by a large deformation.
+
+A spring whose length passes through zero between two evaluations is not caught by the
+collapse guard (``MSMCalculator(min_length_ratio=...)``): central forces see only |L|.
+It is caught here by comparing the deformed network with its reference (built) state
+through each node's least-squares deformation gradient (rotation invariant):
+
+    F_n = (sum_p d_p d0_p^T) (sum_p d0_p d0_p^T)^+      over the springs p of node n,
+
+with d0_p, d_p the spring vectors in the reference and deformed states.  Spring p is
+inverted when, seen from either of its nodes, it points against the local map
+(d_p . F_n d0_p <= 0), or when a node's neighbourhood is turned inside out (det F_n <= 0,
+for nodes whose springs span 3D).
+"""
+import numpy as np
+
+
+def _node_sums_n33(springs, u_p3, v_p3):
+    """sum over the springs of each node of u_p v_p^T."""
+    outer_p9 = (u_p3[:, :, None] * v_p3[:, None, :]).reshape(-1, 9)
+    n = springs.n_nodes
+    a_p, b_p = springs.pairs_p2[:, 0], springs.pairs_p2[:, 1]
+    return np.stack([np.bincount(a_p, outer_p9[:, c], n) + np.bincount(b_p, outer_p9[:, c], n)
+                     for c in range(9)], axis=1).reshape(n, 3, 3)
+
+
+def _spring_vectors(springs, positions_n3):
+    x_n3 = np.asarray(positions_n3, dtype=np.float64)
+    return x_n3[springs.pairs_p2[:, 1]] - x_n3[springs.pairs_p2[:, 0]]
+
+
+def local_deformation(springs, reference_n3, positions_n3):
+    """Per-node least-squares deformation gradients F_n (n, 3, 3), and the mask of nodes whose springs span 3D."""
+    d0_p3, d_p3 = _spring_vectors(springs, reference_n3), _spring_vectors(springs, positions_n3)
+    B_n33 = _node_sums_n33(springs, d0_p3, d0_p3)
+    eig_n3 = np.linalg.eigvalsh(B_n33)
+    full_n = eig_n3[:, 0] > 1e-10 * eig_n3[:, 2]
+    return _node_sums_n33(springs, d_p3, d0_p3) @ np.linalg.pinv(B_n33, hermitian=True), full_n
+
+
+def inverted_springs(springs, reference_n3, positions_n3):
+    """Bool mask of springs turned inside out relative to ``reference_n3`` (module docstring)."""
+    F_n33, full_n = local_deformation(springs, reference_n3, positions_n3)
+    d0_p3, d_p3 = _spring_vectors(springs, reference_n3), _spring_vectors(springs, positions_n3)
+    a_p, b_p = springs.pairs_p2[:, 0], springs.pairs_p2[:, 1]
+    flipped_n = full_n & (np.linalg.det(F_n33) <= 0)
+    against_p = np.zeros(len(springs), dtype=bool)
+    for end_p in (a_p, b_p):
+        against_p |= np.einsum("pi,pij,pj->p", d_p3, F_n33[end_p], d0_p3) <= 0
+    return against_p | flipped_n[a_p] | flipped_n[b_p]
