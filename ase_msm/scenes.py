@@ -3,6 +3,7 @@ import os
 import time
 
 import numpy as np
+from ase.constraints import FixAtoms
 from ase.io import Trajectory
 from ase.optimize import FIRE
 
@@ -23,6 +24,20 @@ def uniform_expansion_theory(material, strain):
 def expand(atoms, strain):
     """Scale positions and cell uniformly about the origin by 1 + strain."""
     atoms.set_cell(atoms.cell * (1.0 + strain), scale_atoms=True)
+
+
+def uniaxial_atoms(network, springs, material, strain):
+    """Figure 3's set-up: the body scaled along x by 1 + strain, its x-borders frozen.
+
+    The nodes within ``network.cutoff`` of either x face carry FixAtoms (they hold the
+    imposed strain); all others, the y and z faces included, are free.
+    """
+    atoms = network.atoms
+    x = atoms.positions[:, 0]
+    atoms.set_constraint(FixAtoms(mask=(x < network.cutoff) | (x > network.box[0] - network.cutoff)))
+    atoms.calc = MSMCalculator(springs, material=material)
+    atoms.positions[:, 0] *= 1.0 + strain
+    return atoms
 
 
 def relax_expanded_cube(network=None, material=None, rule="k", strain=0.01, fmax=1e-6,

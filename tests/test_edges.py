@@ -2,7 +2,6 @@
 low connectivity in the kernel, bad input across modules, atomic files."""
 import numpy as np
 import pytest
-from ase.constraints import FixAtoms
 from ase.optimize import FIRE
 from scipy.spatial.transform import Rotation
 
@@ -10,7 +9,7 @@ from ase_msm import Material, MSMCalculator, Network, SpringCollapseError, Sprin
 from ase_msm.forces import SpringArrays, compiled_kernel, energy, reference_kernel
 from ase_msm.guards import inverted_springs
 from ase_msm.network import cubic_lattice_network, springs_within
-from ase_msm.scenes import expand, uniform_expansion_theory
+from ase_msm.scenes import expand, uniaxial_atoms, uniform_expansion_theory
 
 from conftest import jiggle
 
@@ -112,14 +111,6 @@ def test_lattice_uniform_strain_30_percent_is_exact(lattice, strain, D):
     assert np.abs(atoms.get_stress()[:3] / expected - 1).max() < 1e-10
 
 
-def x_borders_frozen(network, springs, material):
-    atoms = network.atoms
-    x = atoms.positions[:, 0]
-    atoms.set_constraint(FixAtoms(mask=(x < network.cutoff) | (x > network.box[0] - network.cutoff)))
-    atoms.calc = MSMCalculator(springs, material=material)
-    return atoms
-
-
 @pytest.mark.parametrize("strain", [-0.3, 0.3])
 @pytest.mark.parametrize("nu", [0.25, -0.5])
 def test_fire_relaxes_30_percent_uniaxial(small_random, strain, nu):
@@ -128,8 +119,7 @@ def test_fire_relaxes_30_percent_uniaxial(small_random, strain, nu):
     when nu > 0, widens when nu < 0 (and the other way round under compression)."""
     material = Material(K=100.0, nu=nu)
     springs = small_random.with_stiffness(material, "k")
-    atoms = x_borders_frozen(small_random, springs, material)
-    atoms.positions[:, 0] *= 1.0 + strain
+    atoms = uniaxial_atoms(small_random, springs, material, strain)
     assert FIRE(atoms, logfile=None).run(fmax=1e-6, steps=5000)
     assert np.isfinite(atoms.positions).all()
     assert np.sign(atoms.get_stress()[0]) == np.sign(strain)
