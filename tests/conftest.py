@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from ase_msm import Material, cubic_lattice_network, random_network
+from ase_msm import Material, MSMCalculator, Network, cubic_lattice_network, random_network
+from ase_msm.scenes import expand
 
 
 @pytest.fixture(scope="session")
@@ -25,3 +26,17 @@ def jiggle(positions, scale, seed=0):
 
 
 MATERIALS = [Material(K=100.0, nu=nu) for nu in (0.25, 0.0, 0.4, -0.5, 0.49)]
+
+
+def strained(network, springs, material, strain):
+    """The network's atoms (non-inner nodes fixed) with an MSMCalculator, scaled by 1 + strain."""
+    atoms = network.atoms
+    atoms.calc = MSMCalculator(springs, material=material)
+    expand(atoms, strain)
+    return atoms
+
+
+def scaled(network, s):
+    """The same network with every length multiplied by s."""
+    springs = network.springs.replace(rest_length=network.springs.rest_length_p * s)
+    return Network(network.positions * s, springs, network.box * s, network.cutoff * s)

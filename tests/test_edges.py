@@ -11,20 +11,7 @@ from ase_msm.guards import inverted_springs
 from ase_msm.network import cubic_lattice_network, springs_within
 from ase_msm.scenes import expand, uniaxial_atoms, uniform_expansion_theory
 
-from conftest import jiggle
-
-
-def calc_atoms(network, springs, material, strain=0.0):
-    atoms = network.atoms
-    atoms.calc = MSMCalculator(springs, material=material)
-    expand(atoms, strain)
-    return atoms
-
-
-def scaled(network, s):
-    """The same network with every length multiplied by s."""
-    springs = network.springs.replace(rest_length=network.springs.rest_length_p * s)
-    return Network(network.positions * s, springs, network.box * s, network.cutoff * s)
+from conftest import strained
 
 
 # --- scale of numbers --------------------------------------------------------------------
@@ -38,7 +25,7 @@ def test_uniform_expansion_exact_over_scales(K, spacing, nu):
     lattice = cubic_lattice_network((4, 4, 4), spacing=spacing)
     material = Material(K=K, nu=nu)
     for strain in (0.01, -1e-6):
-        atoms = calc_atoms(lattice, lattice.with_stiffness(material, "kL", density="body"), material, strain)
+        atoms = strained(lattice, lattice.with_stiffness(material, "kL", density="body"), material, strain)
         stress = atoms.get_stress()
         expected = uniform_expansion_theory(material, strain)
         assert np.abs(stress[:3] / expected - 1).max() < 1e-8
@@ -50,12 +37,12 @@ def test_random_network_is_scale_free(small_random):
     expansion agrees to 1e-12 relative for s = 1e-3 and 1e3 (forces scale as s^2)."""
     box, d, c = small_random.box, 0.46, small_random.cutoff
     material = Material(K=100.0, nu=0.3)
-    base = calc_atoms(small_random, small_random.with_stiffness(material, "kL"), material, 0.01)
+    base = strained(small_random, small_random.with_stiffness(material, "kL"), material, 0.01)
     for s in (1e-3, 1e3):
         net = random_network(box=box * s, min_dist=d * s, cutoff=c * s, seed=7)
         assert np.array_equal(net.springs.pairs_p2, small_random.springs.pairs_p2)
         assert np.abs(net.positions / s - small_random.positions).max() < 1e-14
-        atoms = calc_atoms(net, net.with_stiffness(material, "kL"), material, 0.01)
+        atoms = strained(net, net.with_stiffness(material, "kL"), material, 0.01)
         assert np.abs(atoms.get_stress() - base.get_stress()).max() < 1e-12 * np.abs(base.get_stress()).max()
         f1 = base.get_forces()
         assert np.abs(atoms.get_forces() / s**2 - f1).max() < 1e-11 * np.abs(f1).max()
@@ -88,10 +75,10 @@ def test_huge_coordinates_lose_only_their_rounding(small_random, shift):
     by at most sqrt(3) ulp(t) from the untranslated ones (the rounding of storing x + t)."""
     material = Material(K=100.0, nu=0.3)
     springs = small_random.with_stiffness(material, "k")
-    far = calc_atoms(small_random, springs, material, 0.01)
+    far = strained(small_random, springs, material, 0.01)
     near_x = far.positions.copy()
     far.positions += shift
-    back = calc_atoms(small_random, springs, material, 0.01)
+    back = strained(small_random, springs, material, 0.01)
     back.positions = far.positions - shift
     assert np.array_equal(far.get_forces(), back.get_forces())
     assert np.array_equal(far.get_stress(), back.get_stress())
@@ -106,7 +93,7 @@ def test_huge_coordinates_lose_only_their_rounding(small_random, shift):
 @pytest.mark.parametrize("D", [0.0, -0.45, 0.9])
 def test_lattice_uniform_strain_30_percent_is_exact(lattice, strain, D):
     material = Material(C=50.0, D=D)
-    atoms = calc_atoms(lattice, lattice.with_stiffness(material, "k", density="body"), material, strain)
+    atoms = strained(lattice, lattice.with_stiffness(material, "k", density="body"), material, strain)
     expected = uniform_expansion_theory(material, strain)
     assert np.abs(atoms.get_stress()[:3] / expected - 1).max() < 1e-10
 
