@@ -11,8 +11,18 @@ with d0_p, d_p the spring vectors in the reference and deformed states.  Spring 
 inverted when, seen from either of its nodes, it points against the local map
 (d_p . F_n d0_p <= 0), or when a node's neighbourhood is turned inside out (det F_n <= 0,
 for nodes whose springs span 3D).
+
+Floppy modes (zero-stiffness motions beyond the rigid ones) show in the force Jacobian
+H = -df/dx restricted to the motions the constraints allow: ``zero_modes`` counts its
+vanishing singular values (dense, for small networks), ``condition_estimate`` gives
+its LU-based 1-norm condition (sparse, any size; inf when exactly singular).  A body
+without constraints has 6 rigid modes.
 """
 import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .solve import allowed_projectors
 
 
 def _node_sums_n33(springs, u_p3, v_p3):
@@ -48,3 +58,36 @@ def inverted_springs(springs, reference_n3, positions_n3):
     for end_p in (a_p, b_p):
         against_p |= np.einsum("pi,pij,pj->p", d_p3, F_n33[end_p], d0_p3) <= 0
     return against_p | flipped_n[a_p] | flipped_n[b_p]
+
+
+def _allowed_basis(atoms):
+    """Orthonormal columns (3N x m, sparse) spanning the displacements atoms' constraints allow."""
+    w_n3, V_n33 = np.linalg.eigh(allowed_projectors(atoms))
+    node_m, k_m = np.nonzero(w_n3 > 0.5)
+    rows_m3 = 3 * node_m[:, None] + np.arange(3)
+    cols_m3 = np.repeat(np.arange(len(node_m)), 3).reshape(-1, 3)
+    return sp.csr_matrix((V_n33[node_m, :, k_m].ravel(), (rows_m3.ravel(), cols_m3.ravel())),
+                         shape=(3 * len(atoms), len(node_m)))
+
+
+def constrained_jacobian(atoms):
+    """Q^T H Q: the force Jacobian of ``atoms.calc`` on the motions its constraints allow (sparse)."""
+    Q = _allowed_basis(atoms)
+    return (Q.T @ atoms.calc.get_hessian(atoms, format="sparse") @ Q).tocsc()
+
+
+def condition_estimate(atoms):
+    """1-norm condition estimate ||H|| ||H^-1|| of ``constrained_jacobian`` (inf if exactly singular)."""
+    H = constrained_jacobian(atoms)
+    try:
+        lu = spla.splu(H)
+    except RuntimeError:  # "Factor is exactly singular"
+        return np.inf
+    inverse = spla.LinearOperator(H.shape, matvec=lu.solve, rmatvec=lambda y: lu.solve(y, trans="T"), dtype=float)
+    return float(spla.onenormest(H) * spla.onenormest(inverse))
+
+
+def zero_modes(atoms, rtol=1e-9):
+    """Number of singular values of ``constrained_jacobian`` below rtol times the largest (dense SVD)."""
+    s = np.linalg.svd(constrained_jacobian(atoms).toarray(), compute_uv=False)
+    return int(np.count_nonzero(s <= rtol * s[0])) if s.size else 0
