@@ -48,7 +48,8 @@ def newton(atoms, f0, max_steps=100):
     try:
         result = "ok" if opt.run(fmax=RTOL * f0, steps=max_steps) else f"{max_steps} steps"
     except ConvergenceError as error:
-        result = f"ConvergenceError: {str(error)[:60]}"
+        reasons = {"network is floppy": "floppy node", "linear solve": "linear solve", "no step": "no decrease"}
+        result = "ConvergenceError (" + next((v for k, v in reasons.items() if k in str(error)), str(error)[:20]) + ")"
     return result, opt.nsteps, getattr(opt, "linear_iterations", -1)
 
 
@@ -60,12 +61,12 @@ def relax(make_atoms, fire_steps=20_000):
     t = time.perf_counter()
     result, steps, lin = newton(atoms, f0)
     fire = ""
-    if result != "ok" and "floppy" not in result:  # FIRE cannot help a floppy network
-        atoms = make_atoms()
+    if result != "ok" and "floppy node" not in result:  # FIRE cannot hold a loose node
+        first, atoms = result, make_atoms()
         opt = FIRE(atoms, logfile=None)
         opt.run(fmax=1e-3 * f0, steps=fire_steps)
         result, steps, lin = newton(atoms, f0)
-        fire = f"FIRE {opt.nsteps} + {result[:24]}"
+        fire = f"(Newton alone: {first}) FIRE {opt.nsteps} + {result}"
     f = np.abs(atoms.get_forces()[free]).max()
     assert np.isfinite(f), "non-finite forces after relaxation"
     row = dict(result=result, steps=steps, lin=lin, f0=f0, f=f, rel=f / f0, t=time.perf_counter() - t, fire=fire)
@@ -74,11 +75,11 @@ def relax(make_atoms, fire_steps=20_000):
 
 
 def line(label, row, extra=""):
-    return (f"{label} {row['result'][:40]:40} {row['steps']:5d} {row['lin']:6d} {row['f0']:9.2e} {row['rel']:9.1e} "
+    return (f"{label} {row['result'][:32]:32} {row['steps']:5d} {row['lin']:6d} {row['f0']:9.2e} {row['rel']:9.1e} "
             f"{row['cond1']:9.2e} {row['t']:6.2f} {extra} {row['fire']}")
 
 
-HEAD = f"{'result':40} {'steps':>5} {'lin':>6} {'max|f0|':>9} {'f/f0':>9} {'cond1':>9} {'t s':>6}"
+HEAD = f"{'result':32} {'steps':>5} {'lin':>6} {'max|f0|':>9} {'f/f0':>9} {'cond1':>9} {'t s':>6}"
 
 
 def strained(network, springs, material, strain=0.01):
