@@ -81,6 +81,35 @@ def _variants(args):
     return 0
 
 
+def _young(args):
+    from .young import BLOCK, CUTOFFS, block_compression, connectivity_sweep
+    from .tuning import variants
+
+    material = Material(K=100.0, nu=args.nu)
+    print(f"Section 6: block {BLOCK} compressed {args.strain} along x, x-borders frozen; "
+          f"E_theory = {material.E:.2f}")
+    if not args.sweep:
+        network = random_network(box=BLOCK, seed=args.seed)
+        print(network)
+        print(f"{'variant':>9} {'E Eq.24':>8} {'E/E_th':>7} {'F/A E/E_th':>10} {'t s':>6}")
+        for name, (springs, tuning) in variants(network, material).items():
+            r = block_compression(network, material, springs=springs, strain=args.strain)
+            print(f"{name:>9} {r['E']:8.2f} {r['ratio']:7.4f} {r['ratio_plain']:10.4f} "
+                  f"{tuning.seconds + r['t_relax']:6.2f}")
+        return 0
+    rows = connectivity_sweep(CUTOFFS, material, seed=args.seed, strain=args.strain)
+    print(f"{'cutoff':>6} {'<S>':>6} {'variant':>9} {'E/E_th':>7} {'F/A':>7} {'t s':>6}")
+    for row in rows:
+        print(f"{row['cutoff']:6.3f} {row['S']:6.2f} {row['variant']:>9} {row['ratio']:7.4f} "
+              f"{row['ratio_plain']:7.4f} {row['seconds']:6.2f}" + ("" if row["converged"] else "  not converged"))
+    if args.plot:
+        from .young import plot_sweep
+
+        plot_sweep(rows, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="ase-msm", description="Disordered mass-spring models (Kot 2021) for ASE")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -96,12 +125,19 @@ def main(argv=None):
     cube.add_argument("--K", type=float, default=100.0)
     cube.add_argument("--nu", type=float, default=0.25)
     cube.add_argument("--strain", type=float, default=0.01)
-    cube.add_argument("--fmax", type=float, default=1e-6)
+    cube.add_argument("--fmax", type=float, default=1e-8)
     cube.set_defaults(run=_cube)
     var = sub.add_parser("variants", help="Figures 11-13: k const, kL const, kL-tune, ikL-tune on the cube")
     var.add_argument("--seeds", nargs="+", type=int, default=[1])
     var.add_argument("--plot", default="variants.png", help="bar plot (needs matplotlib); '' for none")
     var.set_defaults(run=_variants)
+    young = sub.add_parser("young", help="Section 6: E of a compressed block (Eq. 24); --sweep for Figure 14")
+    young.add_argument("--sweep", action="store_true", help="E / E_theory against connectivity <S>")
+    young.add_argument("--nu", type=float, default=0.25)
+    young.add_argument("--strain", type=float, default=-0.01)
+    young.add_argument("--seed", type=int, default=1)
+    young.add_argument("--plot", default="young_sweep.png", help="with --sweep: plot file ('' for none)")
+    young.set_defaults(run=_young)
     args = parser.parse_args(argv)
     return args.run(args)
 

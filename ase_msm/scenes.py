@@ -11,6 +11,7 @@ from .calculator import MSMCalculator
 from .hardy import HardyProbes, default_radius, node_probes, von_mises
 from .material import Material
 from .network import random_network
+from .solve import MSMNewton
 from .tuning import kl_score, variants
 
 
@@ -105,7 +106,7 @@ def line_points(network, radius, count=61, axis=0, through=None):
 
 
 def cube_scene(network=None, material=None, rule="k", springs=None, strain=0.01, component=1,
-               optimizer=None, fmax=1e-6, logfile=None, trajectory=None, extxyz=None):
+               optimizer=None, fmax=1e-8, logfile=None, trajectory=None, extxyz=None):
     """Section 4, Figures 4-5: expand the cube uniformly, hold the non-inner nodes, relax,
     and read Hardy stress and strain along the line (x, L/2, L/2).
 
@@ -133,8 +134,8 @@ def cube_scene(network=None, material=None, rule="k", springs=None, strain=0.01,
     scaled = _profiles(probes, atoms, component)
     scaled_positions = atoms.positions.copy()
     clock.lap("scaled")
-    opt = (optimizer or FIRE)(atoms, logfile=logfile)
-    converged = opt.run(fmax=fmax, steps=100_000)
+    opt = (optimizer or MSMNewton)(atoms, logfile=logfile)
+    converged = opt.run(fmax=fmax, steps=1000 if optimizer is None else 100_000)
     clock.lap("relax")
     relaxed = _profiles(probes, atoms, component)
     clock.lap("measure")
@@ -205,7 +206,7 @@ def _write_extxyz(path, network, atoms, scaled_positions, radius):
 VARIANT_METRICS = ("Delta_t_eps_relaxed", "Delta_r_sigma", "Delta_t_sigma_relaxed")
 
 
-def compare_variants(network=None, material=None, strain=0.01, fmax=1e-6, logfile=None):
+def compare_variants(network=None, material=None, strain=0.01, fmax=1e-8, logfile=None):
     """Figures 11-13: the cube scene for k const, kL const, kL-tune and ikL-tune.
 
     Returns {variant: cube_scene report}, each with ``tuning`` (the TuningReport) and

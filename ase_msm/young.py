@@ -85,3 +85,27 @@ def connectivity_sweep(cutoffs=CUTOFFS, material=None, box=BLOCK, min_dist=0.46,
                              ratio=report["ratio"], ratio_plain=report["ratio_plain"],
                              converged=report["converged"], seconds=tuning.seconds + report["t_relax"]))
     return rows
+
+
+def plot_sweep(rows, path):
+    """Figure 14: E / E_theory against <S>, one line per variant, to a new file ``path``."""
+    import os
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if os.path.exists(path):
+        raise FileExistsError(f"{path} exists; remove it or choose another name")
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for name in dict.fromkeys(row["variant"] for row in rows):
+        mine = [row for row in rows if row["variant"] == name]
+        ax.plot([r["S"] for r in mine], [r["ratio"] for r in mine], "o-", label=name)
+    ax.axhline(1.0, color="k", lw=0.8)
+    ax.set_xlabel("springs per inner node <S>")
+    ax.set_ylabel("E / E_theory (Eq. 24)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
