@@ -100,6 +100,9 @@ def _young(args):
     rows = connectivity_sweep(CUTOFFS, material, seed=args.seed, strain=args.strain)
     print(f"{'cutoff':>6} {'<S>':>6} {'variant':>9} {'E/E_th':>7} {'F/A':>7} {'t s':>6}")
     for row in rows:
+        if "failed" in row:
+            print(f"{row['cutoff']:6.3f} {row['S']:6.2f} {row['variant']:>9}  failed: {row['failed'][:90]}")
+            continue
         print(f"{row['cutoff']:6.3f} {row['S']:6.2f} {row['variant']:>9} {row['ratio']:7.4f} "
               f"{row['ratio_plain']:7.4f} {row['seconds']:6.2f}" + ("" if row["converged"] else "  not converged"))
     if args.plot:

@@ -69,8 +69,11 @@ def connectivity_sweep(cutoffs=CUTOFFS, material=None, box=BLOCK, min_dist=0.46,
     """Figure 14: E / E_theory against the springs per inner node <S>, for the four variants.
 
     <S> is varied through the spring cutoff at fixed ``min_dist``.  Returns a list of rows
-    (cutoff, <S>, variant, E ratio by Eq. 24, plain F/A ratio, seconds).
+    (cutoff, <S>, variant, E ratio by Eq. 24, plain F/A ratio, seconds); a network the
+    solver finds floppy gives a row with ``failed`` (the ConvergenceError's message) and
+    no ratios.
     """
+    from .solve import ConvergenceError
     from .tuning import variants
 
     material = Material(K=100.0, nu=0.25) if material is None else material
@@ -80,10 +83,14 @@ def connectivity_sweep(cutoffs=CUTOFFS, material=None, box=BLOCK, min_dist=0.46,
         for name, (springs, tuning) in variants(network, material).items():
             if variant_names is not None and name not in variant_names:
                 continue
-            report = block_compression(network, material, springs=springs, strain=strain, logfile=logfile)
-            rows.append(dict(cutoff=cutoff, S=network.springs_per_inner_node, variant=name,
-                             ratio=report["ratio"], ratio_plain=report["ratio_plain"],
-                             converged=report["converged"], seconds=tuning.seconds + report["t_relax"]))
+            row = dict(cutoff=cutoff, S=network.springs_per_inner_node, variant=name)
+            try:
+                report = block_compression(network, material, springs=springs, strain=strain, logfile=logfile)
+            except ConvergenceError as error:
+                rows.append(row | dict(failed=str(error)))
+                continue
+            rows.append(row | dict(ratio=report["ratio"], ratio_plain=report["ratio_plain"],
+                                   converged=report["converged"], seconds=tuning.seconds + report["t_relax"]))
     return rows
 
 
@@ -100,7 +107,7 @@ def plot_sweep(rows, path):
         raise FileExistsError(f"{path} exists; remove it or choose another name")
     fig, ax = plt.subplots(figsize=(6, 4))
     for name in dict.fromkeys(row["variant"] for row in rows):
-        mine = [row for row in rows if row["variant"] == name]
+        mine = [row for row in rows if row["variant"] == name and "failed" not in row]
         ax.plot([r["S"] for r in mine], [r["ratio"] for r in mine], "o-", label=name)
     ax.axhline(1.0, color="k", lw=0.8)
     ax.set_xlabel("springs per inner node <S>")
