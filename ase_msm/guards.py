@@ -1,4 +1,4 @@
-"""Guards for the edges of the model: springs turned inside out by a large deformation.
+"""Guards for the edges of the model: inverted springs and floppy modes.
 
 A spring whose length passes through zero between two evaluations is not caught by the
 collapse guard (``MSMCalculator(min_length_ratio=...)``): central forces see only |L|.
