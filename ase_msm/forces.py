@@ -19,6 +19,9 @@ forces are *not* the gradient of any energy (their Jacobian is not symmetric) an
 is only a report.  ``compiled_kernel`` (numba) and ``reference_kernel`` (numpy)
 compute the same thing; the tests check one against the other.
 """
+import copy
+import functools
+
 import numba
 import numpy as np
 
@@ -36,10 +39,27 @@ class SpringArrays:
         self.inv_L0_p = 1.0 / self.L0_p
         degree_n = springs.degree_n
         self.inv_degree_n = np.divide(1.0, degree_n, out=np.zeros(self.n_nodes), where=degree_n > 0)
-        kl2_n = np.bincount(self.a_p, self.k_p * self.L0_p**2, self.n_nodes)
-        kl2_n += np.bincount(self.b_p, self.k_p * self.L0_p**2, self.n_nodes)
-        # <k L0^2>_n * b_n, the denominator of the dispersive energy (without D)
-        self.kl2_sum_n = kl2_n
+
+    @functools.cached_property
+    def kl2_sum_n(self):
+        """<k L0^2>_n * b_n, the denominator of the dispersive energy (without D)."""
+        kl2_p = self.k_p * self.L0_p**2
+        return np.bincount(self.a_p, kl2_p, self.n_nodes) + np.bincount(self.b_p, kl2_p, self.n_nodes)
+
+    def replace(self, stiffness=None, rest_length=None):
+        """The same springs with other k_p and/or L0_p, unvalidated (k of any sign: tuning
+        feeds search directions through the kernel, whose forces are linear in k)."""
+        other = copy.copy(self)
+        other.__dict__.pop("kl2_sum_n", None)
+        for name, value in (("k_p", stiffness), ("L0_p", rest_length)):
+            if value is not None:
+                value = np.ascontiguousarray(value, dtype=np.float64)
+                if value.shape != self.L0_p.shape:
+                    raise ValueError(f"{name} has shape {value.shape}, expected {self.L0_p.shape}")
+                setattr(other, name, value)
+        if rest_length is not None:
+            other.inv_L0_p = 1.0 / other.L0_p
+        return other
 
 
 @numba.njit(cache=True, error_model="numpy")
