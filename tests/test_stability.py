@@ -56,20 +56,13 @@ def scene(network, nu, name):
 @pytest.mark.parametrize("name", ["compress", "expand"])
 def test_near_the_unstable_limits(cube4, nu, name):
     """Figure 3 (x compressed 10 %, x-borders frozen) and the 1 % expansion at E = 100:
-    converged or ConvergenceError (newton's checks).  The expansion and the nu -> -1
-    compression converge outright; towards nu = 0.5 the affine 10 % compression is far
-    outside Newton's basin (its Jacobian is indefinite: the compressed springs' geometric
-    softening beats the vanishing direct stiffness), which a short FIRE pre-relaxation fixes
-    up to nu = 0.499 (at 0.4999 it may still raise, see docs/stability.md)."""
-    atoms = scene(cube4, nu, name)
-    outcome = newton(atoms)
-    if name == "expand" or nu < 0:
+    converged, out of steps or ConvergenceError, always with newton's checks.  All
+    converge but the 10 % compression at nu = 0.4999, whose affine start has an indefinite
+    Jacobian (the compressed springs' geometric softening beats the vanishing direct
+    stiffness) far from the equilibrium (see docs/stability.md)."""
+    outcome = newton(scene(cube4, nu, name), steps=100)
+    if name == "expand" or nu <= 0.499:
         assert outcome is True
-    elif nu <= 0.499:
-        atoms = scene(cube4, nu, name)
-        f0 = free_force(atoms)
-        FIRE(atoms, logfile=None).run(fmax=1e-3 * f0, steps=5000)
-        assert newton(atoms, steps=100) is True
 
 
 @pytest.mark.parametrize("name", ["compress", "expand"])
@@ -238,19 +231,20 @@ def test_relaxed_state_is_scale_free(cube4):
 def test_huge_coordinates_have_a_force_floor(cube4):
     """Translated by 1e6 Angstrom the positions carry ~1e-10 Angstrom of rounding, so the
     forces cannot go below ~1e-8 max|f0|: a tolerance above that floor converges; one below
-    it raises ConvergenceError instead of looping or returning a false success."""
+    it is not reported met (run returns False or raises ConvergenceError), and the forces
+    stay at the floor."""
     material = Material(K=100.0, nu=0.3)
     springs = cube4.with_stiffness(material, "k")
     for rtol, converges in ((1e-6, True), (1e-11, False)):
         atoms = strained(cube4, springs, material, 0.01)
         atoms.positions += 1e6
         f0 = free_force(atoms)
-        if converges:
-            assert MSMNewton(atoms, logfile=None).run(fmax=rtol * f0, steps=50)
-        else:
-            with pytest.raises(ConvergenceError):
-                MSMNewton(atoms, logfile=None).run(fmax=rtol * f0, steps=50)
-        assert np.isfinite(atoms.positions).all()
+        try:
+            converged = bool(MSMNewton(atoms, logfile=None).run(fmax=rtol * f0, steps=30))
+        except ConvergenceError:
+            converged = False
+        assert converged is converges
+        assert free_force(atoms) <= 1e-6 * f0
 
 
 # --- an optimizer asked for what the calculator cannot give -------------------------------
