@@ -2,8 +2,9 @@
 
 Run: python benchmarks/stability_table.py [--box 10] [--seed 1]
 (the paper's cube by default; --box 4 for a quick look).  Each row is one MSMNewton
-run to fmax = 1e-9 max|f0| (relative to the starting forces); a failure prints the
-exception's name and the start of its message.  Tables:
+run to fmax = 1e-9 max|f0| (relative to the starting forces), at most 1000 steps; a
+failure prints the exception's name and its reason.  If Newton fails, the row is run
+again after FIRE to 1e-3 max|f0| and says so.  Tables:
 
   nu       Figure 3 (x compressed 10 %, x-borders frozen) and Section 4 (1 % uniform
            expansion, non-inner nodes frozen) at E = 100 for nu towards 0.5 and -1;
@@ -42,7 +43,10 @@ def free_nodes(atoms):
     return np.flatnonzero(~fixed)
 
 
-def newton(atoms, f0, max_steps=100):
+MAX_STEPS = 1000
+
+
+def newton(atoms, f0, max_steps=MAX_STEPS):
     """MSMNewton to RTOL f0: its result string, steps and linear iterations."""
     opt = MSMNewton(atoms, logfile=None)
     try:

@@ -55,14 +55,12 @@ def scene(network, nu, name):
 @pytest.mark.parametrize("nu", [0.49, 0.499, 0.4999, -0.99, -0.999])
 @pytest.mark.parametrize("name", ["compress", "expand"])
 def test_near_the_unstable_limits(cube4, nu, name):
-    """Figure 3 (x compressed 10 %, x-borders frozen) and the 1 % expansion at E = 100:
-    converged, out of steps or ConvergenceError, always with newton's checks.  All
-    converge but the 10 % compression at nu = 0.4999, whose affine start has an indefinite
-    Jacobian (the compressed springs' geometric softening beats the vanishing direct
-    stiffness) far from the equilibrium (see docs/stability.md)."""
-    outcome = newton(scene(cube4, nu, name), steps=100)
-    if name == "expand" or nu <= 0.499:
-        assert outcome is True
+    """Figure 3 (x compressed 10 %, x-borders frozen) and the 1 % expansion at E = 100
+    converge to 1e-9 of the starting force, with newton's checks.  The 10 % compression
+    towards nu = 0.5 starts where the Jacobian is indefinite (the compressed springs'
+    geometric softening beats the vanishing direct stiffness): MSMNewton's
+    pseudo-transient steps get there, in ~800 steps at nu = 0.4999 (docs/stability.md)."""
+    assert newton(scene(cube4, nu, name), steps=1000) is True
 
 
 @pytest.mark.parametrize("name", ["compress", "expand"])
