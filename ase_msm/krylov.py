@@ -103,8 +103,6 @@ def _bicgstab(b_f3, M_f33, rtol, maxiter, op_args):
                 p[i, c] = r[i, c] + beta * (p[i, c] - omega * v[i, c])
         _blocks_times(M_f33, p, y)
         _operator(y, *op_args, v)
-        if not _dot(y, v) > 0.0:  # the symmetric part of H is not positive definite
-            return x, it, NEGATIVE_CURVATURE
         alpha = rho_new / _dot(r_hat, v)
         _axpy(alpha, y, x)
         _axpy(-alpha, v, r)  # r is now s
@@ -112,8 +110,6 @@ def _bicgstab(b_f3, M_f33, rtol, maxiter, op_args):
             return x, it + 1, CONVERGED
         _blocks_times(M_f33, r, z)
         _operator(z, *op_args, t)
-        if not _dot(z, t) > 0.0:
-            return x, it + 1, NEGATIVE_CURVATURE
         tt = _dot(t, t)
         omega = _dot(t, r) / tt if tt > 0.0 else 0.0
         _axpy(omega, z, x)
@@ -175,8 +171,8 @@ def solve_newton_system(lin, free_f, P_f33, f_f3, rtol, maxiter, shift=0.0):
 
     Block-Jacobi preconditioned CG when H is symmetric (D = 0), BiCGSTAB otherwise.
     Returns (dx_f3, iterations, relative residual, failure): failure is None when dx
-    is usable (residual below 0.5, and y.(H + s)y > 0 for every search direction y:
-    an indefinite symmetric part stops the solve), else the reason.
+    is usable (residual below 0.5, and for CG positive curvature p.(H + s)p along every
+    search direction: an indefinite Hessian stops it), else the reason.
     SingularBlockError if a node block cannot be inverted.
     """
     n = lin.n_nodes
@@ -196,8 +192,7 @@ def solve_newton_system(lin, free_f, P_f33, f_f3, rtol, maxiter, shift=0.0):
     residual = norm(check_f3 - b_f3) / norm(b_f3)
     failure = None
     if status == NEGATIVE_CURVATURE:
-        failure = (f"{method} met negative curvature after {iterations} iterations: the symmetric part of the "
-                   f"Jacobian is not positive definite")
+        failure = f"CG met negative curvature after {iterations} iterations: the Hessian is not positive definite"
     elif status == BREAKDOWN or not (residual < 0.5 and np.all(np.isfinite(dx_f3))):
         failure = f"{method} reached relative residual {residual:.3g} after {iterations} iterations"
     return dx_f3, iterations, residual, failure

@@ -79,22 +79,26 @@ class MSMNewton(Optimizer):
     Krylov iterations so far.
 
     A Newton step is backtracked (1, 1/2, 1/4) until the constrained force norm drops
-    by the Armijo factor.  When that fails, or the linear solve does (also when it
-    meets negative curvature, so saddles are left rather than converged to), the
-    step becomes pseudo-transient: (H + s I) dx = f, an implicit Euler step of
+    by the Armijo factor.  When that fails, or the linear solve does (for D = 0 also
+    when CG meets negative curvature, so saddles are left rather than converged to),
+    the step becomes pseudo-transient: (H + s I) dx = f, an implicit Euler step of
     the overdamped flow dx/dt = f with dt = 1/s.  s starts at 0.1 of the mean spring
-    stiffness per coordinate (the diagonal of B^T K B), grows tenfold while steps
-    fail (up to ``max_retries`` times) and shrinks with the force norm (switched
-    evolution relaxation) back to pure Newton.  ``shift`` is the current s.  For
-    D != 0, stability is judged by the symmetric part of the Jacobian only.
+    stiffness per coordinate (the diagonal of B^T K B), grows tenfold
+    while steps fail (up to ``max_retries`` times) and shrinks with the force norm
+    (switched evolution relaxation, at least halving per accepted step) back to pure
+    Newton.  ``shift`` is the current s.  For
+    D != 0 there is no such curvature test (the symmetric part of a stable Jacobian
+    can be indefinite near nu = 0.5), so after large deformations the equilibrium
+    found may be unstable: compare with FIRE there.
 
     Raises ConvergenceError (with the reason) when a free node's springs do not hold
-    it in all its allowed directions, on non-finite forces, or when no step lowers
-    the forces even at the largest shift.
+    it in all its allowed directions, on non-finite forces, when no step lowers the
+    forces even at the largest shift, or after ``patience`` steps in a row lost in
+    the rounding of the positions (a tolerance below the floor of the forces).
     """
 
     def __init__(self, atoms, logfile="-", trajectory=None, append_trajectory=False, maxstep=0.2,
-                 max_retries=10, max_linear_iterations=2000, **kwargs):
+                 max_retries=10, max_linear_iterations=2000, patience=10, **kwargs):
         if not isinstance(getattr(atoms, "calc", None), MSMCalculator):
             raise ValueError(f"MSMNewton needs ase.Atoms with an MSMCalculator attached; got {atoms!r}")
         if not (np.isfinite(maxstep) and maxstep > 0):
@@ -102,6 +106,7 @@ class MSMNewton(Optimizer):
         self.maxstep = float(maxstep)
         self.max_retries = int(max_retries)
         self.max_linear_iterations = int(max_linear_iterations)
+        self.patience = int(patience)
         allowed_projectors(atoms)  # unsupported constraints fail here already
         super().__init__(atoms, restart=None, logfile=logfile, trajectory=trajectory,
                          append_trajectory=append_trajectory, **kwargs)
@@ -109,8 +114,9 @@ class MSMNewton(Optimizer):
     def initialize(self):
         self.linear_iterations = 0
         self.shift = 0.0
-        self._first_shift = None  # 0.1 of the mean diagonal of B^T K B, set at the first failed Newton step
+        self._first_shift = None  # set at the first failed Newton step
         self._last_norm = None
+        self._best_norm, self._stalled = np.inf, 0
         self._held = None  # the projectors for which the network was checked to hold every free node
 
     def step(self):
@@ -142,11 +148,13 @@ class MSMNewton(Optimizer):
                 raise ConvergenceError(f"the network is floppy: {error} (springs of zero stiffness?)") from None
             self.linear_iterations += iterations
             if failure is None:
-                if self._try_step(x_n3, free, dx_f3, P_f33, norm):
+                new_norm = self._try_step(x_n3, free, dx_f3, P_f33, norm)
+                if new_norm is not None:
+                    self._check_progress(new_norm, np.abs(atoms.positions - x_n3).max(), x_n3)
                     return
                 failure = "no step along it lowered the forces"
             if self._first_shift is None:
-                self._first_shift = 0.1 * _mean_trace(P_f33, lin.direction_tensors(lin.k_p)[free])
+                self._first_shift = 0.1 * _mean_trace(P_f33, lin.direction_tensors(lin.kd_p)[free])
             self.shift = max(10.0 * self.shift, self._first_shift)
         atoms.set_positions(x_n3)
         raise ConvergenceError(
@@ -162,12 +170,29 @@ class MSMNewton(Optimizer):
             eta = max(eta, min(1e-2, 0.2 * self.fmax / norm))
         return max(eta, 1e-14)
 
+    def _check_progress(self, norm, step, x_n3):
+        """ConvergenceError after ``patience`` steps in a row lost in the rounding of the positions.
+
+        Such a step moves no node by more than 1000 ulps of the largest coordinate and
+        does not lower the best force norm by 0.1 %: the tolerance is below the
+        rounding floor of the forces.
+        """
+        if norm < (1.0 - 1e-3) * self._best_norm or step > 1e3 * np.finfo(float).eps * np.abs(x_n3).max():
+            self._best_norm, self._stalled = min(norm, self._best_norm), 0
+            return
+        self._stalled += 1
+        if self._stalled >= self.patience:
+            raise ConvergenceError(
+                f"no progress in {self.patience} steps: the force norm stays above {self._best_norm:.3g} with steps "
+                f"of at most {step:.2g} Å, the rounding floor of the forces at positions up to {np.abs(x_n3).max():.3g} Å; "
+                f"ask for a larger fmax")
+
     def _try_step(self, x_n3, free, dx_f3, P_f33, norm0):
-        """Move along dx_f3 if that lowers the forces enough; True when a step was taken.
+        """Move along dx_f3 if that lowers the forces enough; the new force norm, or None.
 
         Newton (shift 0): backtrack 1, 1/2, 1/4 with the Armijo test on the constrained
         force norm.  Shifted: one step, kept if the norm at most doubles; the shift then
-        scales with the norm ratio and returns to 0 once negligible.
+        scales with the norm and returns to 0 once negligible.
         """
         atoms, calc = self.atoms, self.atoms.calc
         longest = np.linalg.norm(dx_f3, axis=1).max()
@@ -181,15 +206,15 @@ class MSMNewton(Optimizer):
             except SpringCollapseError:
                 norm = np.inf
             if self.shift == 0.0 and norm <= (1.0 - 1e-4 * alpha) * norm0:
-                return True
+                return norm
             if self.shift > 0.0 and norm < 2.0 * norm0:
                 self.shift *= norm / norm0
                 if self.shift < 1e-6 * self._first_shift:
                     self.shift = 0.0
-                return True
+                return norm
             alpha *= 0.5
         atoms.set_positions(x_n3)
-        return False
+        return None
 
 
 def _project(P_f33, v_f3):

@@ -196,8 +196,11 @@ def test_newton_is_an_ase_optimizer(tiny_cube, tmp_path):
 
 
 @pytest.mark.parametrize("nu", [0.25, 0.45])
-def test_pseudo_transient_steps_reach_a_stable_equilibrium(tiny_cube, nu):
-    """Squeeze only the x faces by 15 %: Newton alone meets an indefinite Jacobian on the way."""
+def test_pseudo_transient_steps_reach_equilibrium(tiny_cube, nu):
+    """Squeeze only the x faces by 15 %: Newton alone meets an indefinite Jacobian on the way.
+
+    For D = 0 the equilibrium reached is stable (CG refuses negative curvature); for
+    D != 0 only the force balance is promised (docs/solvers.md)."""
     atoms = expanded(tiny_cube, nu, strain=0.0)
     faces = (tiny_cube.positions[:, 0] < 0.4) | (tiny_cube.positions[:, 0] > tiny_cube.box[0] - 0.4)
     atoms.set_constraint(FixAtoms(mask=faces))
@@ -209,9 +212,10 @@ def test_pseudo_transient_steps_reach_a_stable_equilibrium(tiny_cube, nu):
     assert opt.run(fmax=1e-10 * scale, steps=200)
     assert max(shifts) > 0 and opt.shift == 0.0  # it left pure Newton and came back
     assert max_force(atoms) <= 1e-10 * scale
-    free = np.repeat(~faces, 3)
-    H = atoms.calc.get_hessian(atoms, format="dense")[np.ix_(free, free)]
-    assert np.linalg.eigvals(H).real.min() > 0  # a stable equilibrium, not a saddle
+    if nu == 0.25:
+        free = np.repeat(~faces, 3)
+        H = atoms.calc.get_hessian(atoms, format="dense")[np.ix_(free, free)]
+        assert np.linalg.eigvalsh(H).min() > 0  # a minimum, not a saddle
 
 
 def _chain_atoms():
