@@ -73,8 +73,9 @@ class MSMNewton(Optimizer):
 
     ``atoms.calc`` must be an MSMCalculator.  Supports the constraints FixAtoms,
     FixCartesian, FixedPlane and FixedLine (others: ValueError).  ``maxstep`` (Å)
-    caps the largest node displacement of a step; ``max_linear_iterations`` bounds
-    each Krylov solve.  ``run(fmax=...)``, ``attach``, ``trajectory=``, ``logfile=``,
+    caps the largest node displacement of a step (default 0.3 of the mean rest
+    length, so the method is scale-free); ``max_linear_iterations`` bounds each
+    Krylov solve.  ``run(fmax=...)``, ``attach``, ``trajectory=``, ``logfile=``,
     ``nsteps`` behave as for any ASE optimizer; ``linear_iterations`` counts the
     Krylov iterations so far.
 
@@ -97,10 +98,13 @@ class MSMNewton(Optimizer):
     the rounding of the positions (a tolerance below the floor of the forces).
     """
 
-    def __init__(self, atoms, logfile="-", trajectory=None, append_trajectory=False, maxstep=0.2,
+    def __init__(self, atoms, logfile="-", trajectory=None, append_trajectory=False, maxstep=None,
                  max_retries=10, max_linear_iterations=2000, patience=10, **kwargs):
         if not isinstance(getattr(atoms, "calc", None), MSMCalculator):
             raise ValueError(f"MSMNewton needs ase.Atoms with an MSMCalculator attached; got {atoms!r}")
+        if maxstep is None:
+            rest_length_p = atoms.calc.springs.rest_length_p
+            maxstep = 0.3 * float(np.mean(rest_length_p)) if len(rest_length_p) else 0.2
         if not (np.isfinite(maxstep) and maxstep > 0):
             raise ValueError(f"maxstep={maxstep!r} must be a finite positive number")
         self.maxstep = float(maxstep)
