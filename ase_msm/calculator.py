@@ -9,6 +9,7 @@ search, or ``ase_msm.solve.MSMNewton``.
 import numpy as np
 from ase.calculators.calculator import Calculator, all_changes
 
+from .checks import finite_points
 from .forces import SpringArrays, compiled_kernel, energy, spring_virials
 from .jacobian import Linearisation
 
@@ -58,13 +59,9 @@ class MSMCalculator(Calculator):
         return self.arrays.D
 
     def _positions(self, atoms):
-        positions = np.asarray(atoms.positions, dtype=np.float64)
+        positions = finite_points(atoms.positions)
         if len(positions) != self.springs.n_nodes:
             raise ValueError(f"atoms has {len(positions)} nodes but the spring table is for {self.springs.n_nodes}")
-        bad = ~np.isfinite(positions).all(axis=1)
-        if bad.any():
-            n = int(np.flatnonzero(bad)[0])
-            raise ValueError(f"node {n} has a non-finite position {positions[n].tolist()}")
         return positions
 
     def _volume(self, atoms):

@@ -30,6 +30,7 @@ from scipy import sparse
 from scipy.spatial import cKDTree
 
 from .calculator import MSMCalculator
+from .checks import finite_points
 from .forces import VOIGT_I, VOIGT_J, spring_virials
 
 RADIUS_FACTOR = 1.5  # the paper's probe radius, 1.5 <L>
@@ -59,17 +60,6 @@ def lens_volume(R, r, d):
         if bad.any():
             raise ValueError(f"{name}={value[bad].flat[0]!r} must be finite and >= 0")
     return _lens(R, r, d)
-
-
-def _points(name, value):
-    value = np.asarray(value, dtype=np.float64)
-    if value.ndim != 2 or value.shape[1] != 3:
-        raise ValueError(f"{name} must have shape (n, 3), got {value.shape}")
-    bad = ~np.isfinite(value).all(axis=1)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise ValueError(f"{name}[{i}] = {value[i].tolist()} is not finite")
-    return value
 
 
 def _pairs(pairs_p2, n_nodes):
@@ -108,8 +98,8 @@ def bond_matrix(probes_m3, positions_n3, pairs_p2, radius):
     radius L_p / 2 at its midpoint.  Candidates come from one KD-tree query at
     ``radius`` + max L_p / 2.
     """
-    probes = _points("probes", probes_m3)
-    positions = _points("positions", positions_n3)
+    probes = finite_points(probes_m3, "probes", "probe")
+    positions = finite_points(positions_n3)
     pairs = _pairs(pairs_p2, len(positions))
     radius = _radius(radius)
     vectors_p3 = _spring_vectors(positions, pairs)
@@ -147,8 +137,8 @@ class HardyProbes:
     """
 
     def __init__(self, points_m3, reference_positions_n3, pairs_p2, radius=None):
-        self.points_m3 = _points("points", points_m3)
-        self.reference_positions_n3 = _points("reference positions", reference_positions_n3)
+        self.points_m3 = finite_points(points_m3, "points", "probe")
+        self.reference_positions_n3 = finite_points(reference_positions_n3, "reference positions")
         self.pairs_p2 = _pairs(pairs_p2, len(self.reference_positions_n3))
         self.d0_p3 = _spring_vectors(self.reference_positions_n3, self.pairs_p2)
         if radius is None:
@@ -176,7 +166,7 @@ class HardyProbes:
 
     def _moments(self, positions_n3):
         """Per-spring d_p (x) d0_p (P, 9) at ``positions_n3``."""
-        x = _points("positions", positions_n3)
+        x = finite_points(positions_n3)
         if x.shape != self.reference_positions_n3.shape:
             raise ValueError(f"positions have shape {x.shape}, the reference {self.reference_positions_n3.shape}")
         return _outer9(_spring_vectors(x, self.pairs_p2), self.d0_p3)

@@ -14,6 +14,7 @@ from ase import Atoms
 from ase.constraints import FixAtoms
 from matscipy.neighbours import neighbour_list
 
+from .checks import finite_points
 from .springs import SpringTable
 
 FORMAT = "ase_msm.network/1"
@@ -23,11 +24,7 @@ class Network:
     """Nodes, springs and the inner mask of one body (a box from 0 to ``box``)."""
 
     def __init__(self, positions, springs, box, cutoff, inner=None):
-        positions = np.asarray(positions, dtype=np.float64)
-        if positions.ndim != 2 or positions.shape[1] != 3:
-            raise ValueError(f"positions must have shape (N, 3), got {positions.shape}")
-        if not np.all(np.isfinite(positions)):
-            raise ValueError(f"positions hold a non-finite value at node {int(np.flatnonzero(~np.isfinite(positions).all(1))[0])}")
+        positions = finite_points(positions)
         if springs.n_nodes != len(positions):
             raise ValueError(f"spring table is for {springs.n_nodes} nodes, the network has {len(positions)}")
         self.box = _check_box(box)

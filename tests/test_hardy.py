@@ -144,7 +144,7 @@ def test_bad_shapes_are_rejected(small_random):
         bond_matrix([[1.0, 1.0, 1.0]], x, pairs[:, :1], 1.0)
     with pytest.raises(ValueError, match="out of range"):
         bond_matrix([[1.0, 1.0, 1.0]], x[:10], pairs, 1.0)
-    with pytest.raises(ValueError, match=r"probes\[0\]"):
+    with pytest.raises(ValueError, match="probe 0 has a non-finite position"):
         bond_matrix([[np.nan, 1.0, 1.0]], x, pairs, 1.0)
     with pytest.raises(ValueError, match="same position"):
         bond_matrix([[1.0, 1.0, 1.0]], np.zeros((2, 3)), [[0, 1]], 1.0)

@@ -1,0 +1,14 @@
+"""Input checks shared across modules (bad input -> ValueError naming the value)."""
+import numpy as np
+
+
+def finite_points(value, name="positions", item="node"):
+    """``value`` as a float64 (n, 3) array; ValueError naming the first non-finite row."""
+    points = np.asarray(value, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (n, 3), got {points.shape}")
+    bad = ~np.isfinite(points).all(axis=1)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"{item} {i} has a non-finite position {points[i].tolist()}")
+    return points
