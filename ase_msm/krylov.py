@@ -11,6 +11,8 @@ import numpy as np
 
 from .jacobian import hessian_product
 
+CONVERGED, STALLED, NEGATIVE_CURVATURE, BREAKDOWN = 0, 1, 2, 3  # Krylov exit states
+
 
 @numba.njit(cache=True)
 def _blocks_times(M_f33, y_f3, out_f3):
@@ -51,9 +53,6 @@ def _axpy(alpha, x, y):
     for i in range(x.shape[0]):
         for c in range(3):
             y[i, c] += alpha * x[i, c]
-
-
-CONVERGED, STALLED, NEGATIVE_CURVATURE, BREAKDOWN = 0, 1, 2, 3
 
 
 @numba.njit(cache=True)
@@ -104,8 +103,6 @@ def _bicgstab(b_f3, M_f33, rtol, maxiter, op_args):
                 p[i, c] = r[i, c] + beta * (p[i, c] - omega * v[i, c])
         _blocks_times(M_f33, p, y)
         _operator(y, *op_args, v)
-        if not _dot(y, v) > 0.0:  # the symmetric part of H is not positive definite
-            return x, it, NEGATIVE_CURVATURE
         alpha = rho_new / _dot(r_hat, v)
         _axpy(alpha, y, x)
         _axpy(-alpha, v, r)  # r is now s
@@ -113,8 +110,6 @@ def _bicgstab(b_f3, M_f33, rtol, maxiter, op_args):
             return x, it + 1, CONVERGED
         _blocks_times(M_f33, r, z)
         _operator(z, *op_args, t)
-        if not _dot(z, t) > 0.0:
-            return x, it + 1, NEGATIVE_CURVATURE
         tt = _dot(t, t)
         omega = _dot(t, r) / tt if tt > 0.0 else 0.0
         _axpy(omega, z, x)
@@ -159,7 +154,8 @@ def _block_jacobi(P_f33, H_f33, out_f33):
 
 def norm(x_f3):
     """Euclidean norm of a (F, 3) array (compiled; no BLAS threads)."""
-    return float(np.sqrt(_dot(np.ascontiguousarray(x_f3, dtype=np.float64), np.ascontiguousarray(x_f3, dtype=np.float64))))
+    x_f3 = np.ascontiguousarray(x_f3, dtype=np.float64)
+    return float(np.sqrt(_dot(x_f3, x_f3)))
 
 
 class SingularBlockError(ArithmeticError):
@@ -175,8 +171,9 @@ def solve_newton_system(lin, free_f, P_f33, f_f3, rtol, maxiter, shift=0.0):
 
     Block-Jacobi preconditioned CG when H is symmetric (D = 0), BiCGSTAB otherwise.
     Returns (dx_f3, iterations, relative residual, failure): failure is None when dx
-    is usable (residual below 0.5, and y.(H + s)y > 0 for every search direction y:
-    an indefinite symmetric part stops the solve), else the reason.  SingularBlockError if a node block cannot be inverted.
+    is usable (residual below 0.5, and for CG positive curvature p.(H + s)p along every
+    search direction: an indefinite Hessian stops it), else the reason.
+    SingularBlockError if a node block cannot be inverted.
     """
     n = lin.n_nodes
     P_f33 = np.ascontiguousarray(P_f33, dtype=np.float64)
@@ -188,14 +185,14 @@ def solve_newton_system(lin, free_f, P_f33, f_f3, rtol, maxiter, shift=0.0):
     op_args = (free_f, P_f33, lin.args(), float(shift), np.zeros((n, 3)), np.empty((n, 3)), np.empty(n))
     b_f3 = np.ascontiguousarray(f_f3, dtype=np.float64)
     method = "CG" if lin.D == 0.0 else "BiCGSTAB"
-    dx_f3, iterations, status = (_pcg if lin.D == 0.0 else _bicgstab)(b_f3, M_f33, float(rtol), int(maxiter), op_args)
+    solver = _pcg if lin.D == 0.0 else _bicgstab
+    dx_f3, iterations, status = solver(b_f3, M_f33, float(rtol), int(maxiter), op_args)
     check_f3 = np.empty_like(b_f3)
     _operator(dx_f3, *op_args, check_f3)
     residual = norm(check_f3 - b_f3) / norm(b_f3)
     failure = None
     if status == NEGATIVE_CURVATURE:
-        failure = (f"{method} met negative curvature after {iterations} iterations: the symmetric part of the "
-                   f"Jacobian is not positive definite")
+        failure = f"CG met negative curvature after {iterations} iterations: the Hessian is not positive definite"
     elif status == BREAKDOWN or not (residual < 0.5 and np.all(np.isfinite(dx_f3))):
         failure = f"{method} reached relative residual {residual:.3g} after {iterations} iterations"
     return dx_f3, iterations, residual, failure
