@@ -52,7 +52,8 @@ def newton(atoms, f0, max_steps=MAX_STEPS):
     try:
         result = "ok" if opt.run(fmax=RTOL * f0, steps=max_steps) else f"{max_steps} steps"
     except ConvergenceError as error:
-        reasons = {"network is floppy": "floppy node", "linear solve": "linear solve", "no step": "no decrease"}
+        reasons = {"network is floppy": "floppy node", "linear solve": "linear solve", "no step": "no decrease",
+                   "no progress": "rounding floor"}
         result = "ConvergenceError (" + next((v for k, v in reasons.items() if k in str(error)), str(error)[:20]) + ")"
     return result, opt.nsteps, getattr(opt, "linear_iterations", -1)
 

@@ -4,7 +4,6 @@ tolerance, with finite results, or raises ConvergenceError saying why.  Never Na
 never a silent result with a large residual.  The measured ranges: docs/stability.md."""
 import numpy as np
 import pytest
-from ase.optimize import FIRE
 
 from ase_msm import Material, MSMCalculator, Network, SpringCollapseError, SpringTable, random_network
 from ase_msm.guards import condition_estimate, zero_modes
@@ -179,15 +178,12 @@ def test_collective_floppy_modes_are_not_solved_into_garbage(pruned):
 @pytest.mark.parametrize("strain", [-0.3, -0.2, 0.2, 0.3])
 @pytest.mark.parametrize("nu", [0.25, -0.5])
 def test_large_uniaxial_strain(cube4, strain, nu):
-    """Figure 3's set-up at +-20 and 30 %: Newton (after FIRE to 1e-3 max|f0| when the affine
-    start is outside its basin) converges; no spring collapses."""
+    """Figure 3's set-up at +-20 and 30 %: MSMNewton converges from the affine start; no
+    spring collapses (at -30 % a few springs invert: see docs/stability.md)."""
     material = Material(K=100.0, nu=nu)
     springs = cube4.with_stiffness(material, "k")
     atoms = uniaxial_atoms(cube4, springs, material, strain)
-    if newton(atoms) is not True:
-        atoms = uniaxial_atoms(cube4, springs, material, strain)
-        FIRE(atoms, logfile=None).run(fmax=1e-3 * free_force(atoms), steps=5000)
-        assert newton(atoms, steps=100) is True
+    assert newton(atoms, steps=1000) is True
     L_p = atoms.calc.spring_tensions(atoms)[1]
     assert np.min(L_p / springs.rest_length_p) > 0.3
 
@@ -229,19 +225,18 @@ def test_relaxed_state_is_scale_free(cube4):
 def test_huge_coordinates_have_a_force_floor(cube4):
     """Translated by 1e6 Angstrom the positions carry ~1e-10 Angstrom of rounding, so the
     forces cannot go below ~1e-8 max|f0|: a tolerance above that floor converges; one below
-    it is not reported met (run returns False or raises ConvergenceError), and the forces
-    stay at the floor."""
+    it raises ConvergenceError naming the rounding floor, with the forces left at the floor."""
     material = Material(K=100.0, nu=0.3)
     springs = cube4.with_stiffness(material, "k")
     for rtol, converges in ((1e-6, True), (1e-11, False)):
         atoms = strained(cube4, springs, material, 0.01)
         atoms.positions += 1e6
         f0 = free_force(atoms)
-        try:
-            converged = bool(MSMNewton(atoms, logfile=None).run(fmax=rtol * f0, steps=30))
-        except ConvergenceError:
-            converged = False
-        assert converged is converges
+        if converges:
+            assert MSMNewton(atoms, logfile=None).run(fmax=rtol * f0, steps=30)
+        else:
+            with pytest.raises(ConvergenceError, match="rounding floor"):
+                MSMNewton(atoms, logfile=None).run(fmax=rtol * f0, steps=30)
         assert free_force(atoms) <= 1e-6 * f0
 
 
