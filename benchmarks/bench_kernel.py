@@ -6,8 +6,6 @@ import os
 import platform
 import time
 
-import numpy as np
-
 from ase_msm import Material, random_network
 from ase_msm.forces import SpringArrays, compiled_kernel, reference_kernel
 

@@ -170,7 +170,7 @@ def lammps_rows(scene, row, newton_times):
 
 def asymmetry_table(network):
     """||H - H^T|| / ||H|| (Frobenius) of the free-node block in the scaled state."""
-    print(f"\nJacobian asymmetry ||H - H^T||_F / ||H||_F on the free nodes, scaled state")
+    print("\nJacobian asymmetry ||H - H^T||_F / ||H||_F on the free nodes, scaled state")
     print(f"{'nu':>6} {'D':>7} {'rule':>5} {'asymmetry':>10}")
     free = np.repeat(network.inner, 3)
     for nu in (0.25, 0.3, 0.0, 0.45):
