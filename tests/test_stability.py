@@ -58,7 +58,7 @@ def test_near_the_unstable_limits(cube4, nu, name):
     converge to 1e-9 of the starting force, with newton's checks.  The 10 % compression
     towards nu = 0.5 starts where the Jacobian is indefinite (the compressed springs'
     geometric softening beats the vanishing direct stiffness): MSMNewton's
-    pseudo-transient steps get there, in ~800 steps at nu = 0.4999 (docs/stability.md)."""
+    pseudo-transient steps get there (about 250 steps at nu = 0.4999; docs/stability.md)."""
     assert newton(scene(cube4, nu, name), steps=1000) is True
 
 
