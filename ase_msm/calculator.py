@@ -81,7 +81,7 @@ class MSMCalculator(Calculator):
             raise SpringCollapseError(
                 f"spring {p} (nodes {tuple(self.springs.pairs_p2[p].tolist())}) has length {L_p[p]:.3g}, "
                 f"{L_p[p] / self.arrays.L0_p[p]:.3g} of its rest length; below min_length_ratio={self.min_length_ratio}")
-        self._tensions = (positions.copy(), S_p, L_p)
+        self._tensions = (positions, S_p, L_p)  # positions belong to self.atoms, the calculator's own copy
         e = energy(self.arrays, L_p, J_n)
         self.results.update(energy=e, free_energy=e, forces=forces)
         if "stress" in properties or "stresses" in properties:

@@ -139,6 +139,12 @@ def reference_kernel(positions_n3, arrays, collapse=0.0):
     return f_n3, S_p, L_p, J_n, int(np.count_nonzero(L_p <= collapse * arrays.L0_p))
 
 
+def spring_vectors(positions_n3, pairs_p2):
+    """Spring vectors d_p = x_b - x_a (P, 3) for springs ``pairs_p2`` = (a, b)."""
+    x_n3 = np.asarray(positions_n3, dtype=np.float64)
+    return x_n3[pairs_p2[:, 1]] - x_n3[pairs_p2[:, 0]]
+
+
 VOIGT_I, VOIGT_J = [0, 1, 2, 1, 0, 0], [0, 1, 2, 2, 2, 1]
 
 

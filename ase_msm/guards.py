@@ -22,6 +22,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .forces import spring_vectors
 from .solve import allowed_projectors
 
 
@@ -34,14 +35,13 @@ def _node_sums_n33(springs, u_p3, v_p3):
                      for c in range(9)], axis=1).reshape(n, 3, 3)
 
 
-def _spring_vectors(springs, positions_n3):
-    x_n3 = np.asarray(positions_n3, dtype=np.float64)
-    return x_n3[springs.pairs_p2[:, 1]] - x_n3[springs.pairs_p2[:, 0]]
-
-
 def local_deformation(springs, reference_n3, positions_n3):
     """Per-node least-squares deformation gradients F_n (n, 3, 3), and the mask of nodes whose springs span 3D."""
-    d0_p3, d_p3 = _spring_vectors(springs, reference_n3), _spring_vectors(springs, positions_n3)
+    return _local_deformation(springs, spring_vectors(reference_n3, springs.pairs_p2),
+                              spring_vectors(positions_n3, springs.pairs_p2))
+
+
+def _local_deformation(springs, d0_p3, d_p3):
     B_n33 = _node_sums_n33(springs, d0_p3, d0_p3)
     eig_n3 = np.linalg.eigvalsh(B_n33)
     full_n = eig_n3[:, 0] > 1e-10 * eig_n3[:, 2]
@@ -50,8 +50,9 @@ def local_deformation(springs, reference_n3, positions_n3):
 
 def inverted_springs(springs, reference_n3, positions_n3):
     """Bool mask of springs turned inside out relative to ``reference_n3`` (module docstring)."""
-    F_n33, full_n = local_deformation(springs, reference_n3, positions_n3)
-    d0_p3, d_p3 = _spring_vectors(springs, reference_n3), _spring_vectors(springs, positions_n3)
+    d0_p3 = spring_vectors(reference_n3, springs.pairs_p2)
+    d_p3 = spring_vectors(positions_n3, springs.pairs_p2)
+    F_n33, full_n = _local_deformation(springs, d0_p3, d_p3)
     a_p, b_p = springs.pairs_p2[:, 0], springs.pairs_p2[:, 1]
     flipped_n = full_n & (np.linalg.det(F_n33) <= 0)
     against_p = np.zeros(len(springs), dtype=bool)

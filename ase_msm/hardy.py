@@ -31,7 +31,7 @@ from scipy.spatial import cKDTree
 
 from .calculator import MSMCalculator
 from .checks import finite_points
-from .forces import VOIGT_I, VOIGT_J, spring_virials
+from .forces import VOIGT_I, VOIGT_J, spring_vectors, spring_virials
 
 RADIUS_FACTOR = 1.5  # the paper's probe radius, 1.5 <L>
 MEASURES = ("small", "green")
@@ -82,10 +82,6 @@ def _radius(radius):
     return radius
 
 
-def _spring_vectors(positions_n3, pairs_p2):
-    return positions_n3[pairs_p2[:, 1]] - positions_n3[pairs_p2[:, 0]]
-
-
 def default_radius(lengths_p):
     """The paper's probe radius: 1.5 times the mean spring length."""
     return RADIUS_FACTOR * float(np.mean(lengths_p))
@@ -102,7 +98,7 @@ def bond_matrix(probes_m3, positions_n3, pairs_p2, radius):
     positions = finite_points(positions_n3)
     pairs = _pairs(pairs_p2, len(positions))
     radius = _radius(radius)
-    vectors_p3 = _spring_vectors(positions, pairs)
+    vectors_p3 = spring_vectors(positions, pairs)
     half_p = 0.5 * np.linalg.norm(vectors_p3, axis=1)
     if np.any(half_p == 0):
         p = int(np.flatnonzero(half_p == 0)[0])
@@ -140,7 +136,7 @@ class HardyProbes:
         self.points_m3 = finite_points(points_m3, "points", "probe")
         self.reference_positions_n3 = finite_points(reference_positions_n3, "reference positions")
         self.pairs_p2 = _pairs(pairs_p2, len(self.reference_positions_n3))
-        self.d0_p3 = _spring_vectors(self.reference_positions_n3, self.pairs_p2)
+        self.d0_p3 = spring_vectors(self.reference_positions_n3, self.pairs_p2)
         if radius is None:
             radius = default_radius(np.linalg.norm(self.d0_p3, axis=1))
         self.radius = _radius(radius)
@@ -169,7 +165,7 @@ class HardyProbes:
         x = finite_points(positions_n3)
         if x.shape != self.reference_positions_n3.shape:
             raise ValueError(f"positions have shape {x.shape}, the reference {self.reference_positions_n3.shape}")
-        return _outer9(_spring_vectors(x, self.pairs_p2), self.d0_p3)
+        return _outer9(spring_vectors(x, self.pairs_p2), self.d0_p3)
 
     def _fit(self, moment_m9):
         # F A = G with A symmetric  <=>  A F^T = G^T

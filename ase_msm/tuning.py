@@ -23,7 +23,7 @@ import numpy as np
 from ase.parallel import world
 from ase.utils import IOContext
 
-from .forces import SpringArrays, compiled_kernel, spring_virials
+from .forces import SpringArrays, compiled_kernel, spring_vectors, spring_virials
 from .hardy import bond_matrix, default_radius
 from .material import D_RANGE
 from .network import inner_mask
@@ -77,7 +77,7 @@ def kl_score(network, springs):
     _check_table(network, springs)
     a_p, b_p = springs.pairs_p2.T
     n = springs.n_nodes
-    d_p3 = network.positions[b_p] - network.positions[a_p]
+    d_p3 = spring_vectors(network.positions, springs.pairs_p2)
     kd_p3 = springs.stiffness_p[:, None] * d_p3
     kl_p = springs.stiffness_p * np.linalg.norm(d_p3, axis=1)
     sum_n3 = np.stack([np.bincount(a_p, kd_p3[:, c], n) - np.bincount(b_p, kd_p3[:, c], n)
@@ -121,8 +121,7 @@ class Prestrain:
 
     def __init__(self, network, springs, D, eps):
         self.positions = network.positions
-        a_p, b_p = springs.pairs_p2.T
-        d_p3 = self.positions[b_p] - self.positions[a_p]
+        d_p3 = spring_vectors(self.positions, springs.pairs_p2)
         self.L_p = np.linalg.norm(d_p3, axis=1)
         self.arrays = SpringArrays(springs, D).replace(rest_length=self.L_p / (1.0 + eps))
         self.u_p3 = d_p3 / self.L_p[:, None]
