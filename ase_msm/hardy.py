@@ -11,6 +11,8 @@ Eq. 16 over the probe volume, in ASE sign (tension positive, Voigt xx yy zz yz x
 
     sigma_m = (1/V_m) sum_p B_mp (-S_p L_p u_p (x) u_p)      (forces.spring_virials).
 
+Only the springs that touch a probe (the nonzero columns of B) enter the sums.
+
 The bond matrix B (probes x springs, sparse) depends only on geometry and is built once,
 in a reference configuration X.  The probes are material spheres: in a deformed state x
 the probe's volume is V_m = J_m (4/3) pi R^3 with J_m = det F_m, and F_m is the
@@ -24,6 +26,8 @@ stress) divided by J_m.  The strain is the symmetric part of F - I (small strain
 the Green-Lagrange tensor (F^T F - I) / 2, both as Voigt rows of tensor components
 (no factor 2 on the shear entries).
 """
+from types import SimpleNamespace
+
 import numba
 import numpy as np
 from scipy import sparse
@@ -142,7 +146,12 @@ class HardyProbes:
         self.radius = _radius(radius)
         self.volume = 4.0 / 3.0 * np.pi * self.radius**3
         self.bonds = bond_matrix(self.points_m3, self.reference_positions_n3, self.pairs_p2, self.radius)
-        self.normal_m33 = (self.bonds @ _outer9(self.d0_p3, self.d0_p3)).reshape(-1, 3, 3)
+        # the springs that touch a probe (B's nonzero columns): the only ones stress and strain read
+        self.touched_p = np.flatnonzero(np.diff(self.bonds.tocsc().indptr))
+        self._bonds_t = self.bonds[:, self.touched_p]
+        self._ends_t = SimpleNamespace(a_p=self.pairs_p2[self.touched_p, 0], b_p=self.pairs_p2[self.touched_p, 1])
+        self._d0_t3 = self.d0_p3[self.touched_p]
+        self.normal_m33 = (self._bonds_t @ _outer9(self._d0_t3, self._d0_t3)).reshape(-1, 3, 3)
         self._check_normal()
 
     def __len__(self):
@@ -161,11 +170,11 @@ class HardyProbes:
                              f"{count} springs that do not span three directions; the strain fit is singular")
 
     def _moments(self, positions_n3):
-        """Per-spring d_p (x) d0_p (P, 9) at ``positions_n3``."""
+        """d_p (x) d0_p (T, 9) at ``positions_n3`` for the touched springs."""
         x = finite_points(positions_n3)
         if x.shape != self.reference_positions_n3.shape:
             raise ValueError(f"positions have shape {x.shape}, the reference {self.reference_positions_n3.shape}")
-        return _outer9(spring_vectors(x, self.pairs_p2), self.d0_p3)
+        return _outer9(spring_vectors(x, self.pairs_p2[self.touched_p]), self._d0_t3)
 
     def _fit(self, moment_m9):
         # F A = G with A symmetric  <=>  A F^T = G^T
@@ -174,7 +183,7 @@ class HardyProbes:
 
     def deformation_gradient(self, positions_n3):
         """Least-squares F_m (M, 3, 3) over each probe's springs, weighted by B_mp."""
-        return self._fit(self.bonds @ self._moments(positions_n3))
+        return self._fit(self._bonds_t @ self._moments(positions_n3))
 
     def strain(self, positions_n3, measure="small"):
         """Local strain (M, 6) Voigt rows, tensor components: sym(F) - I or (F^T F - I) / 2."""
@@ -194,8 +203,9 @@ class HardyProbes:
             raise ValueError("the calculator's springs are not the springs these probes were built for")
         S_p, L_p = calc.spring_tensions(atoms)
         x = atoms.positions
-        # one pass over B for both the virial and the fit of F (J = det F)
-        sums_m15 = self.bonds @ np.hstack([spring_virials(x, calc.arrays, S_p, L_p), self._moments(x)])
+        t = self.touched_p
+        # one pass over B for both the virial and the fit of F (J = det F), touched springs only
+        sums_m15 = self._bonds_t @ np.hstack([spring_virials(x, self._ends_t, S_p[t], L_p[t]), self._moments(x)])
         J_m = np.linalg.det(self._fit(sums_m15[:, 6:]))
         return sums_m15[:, :6] / (self.volume * J_m)[:, None]
 

@@ -1,6 +1,5 @@
 """Tuning the spring constants of a random network (Kot 2021, Section 5).
 
-    kl_score    Eq. 20, the kL-score of the inner nodes
     kl_const    Section 5.1, k L = const from Eq. 15
     kl_tune     Section 5.2, balance the forces on inner nodes under a uniform pre-strain
     ikl_tune    Section 5.3, also even out the Hardy stress at the nodes (Eqs 21-23)
@@ -26,6 +25,7 @@ from ase.utils import IOContext
 from .forces import SpringArrays, compiled_kernel, spring_vectors, spring_virials
 from .hardy import bond_matrix, default_radius
 from .material import D_RANGE
+from .measures import balance_score, kl_score
 from .network import inner_mask
 
 EPS = 0.01           # the pre-strain (L - L0) / L0 of Section 5.2
@@ -68,31 +68,6 @@ class TuningReport:
                 f"{self.seconds:.3f} s")
 
 
-def kl_score(network, springs):
-    """S_kL of Eq. 20: the mean over inner nodes n of |sum_b k_b L_b| / sum_b k_b |L_b|.
-
-    L_b is the vector from n to the other node of spring b at the network's positions;
-    inner nodes without a stiff spring are left out.
-    """
-    _check_table(network, springs)
-    a_p, b_p = springs.pairs_p2.T
-    n = springs.n_nodes
-    d_p3 = spring_vectors(network.positions, springs.pairs_p2)
-    kd_p3 = springs.stiffness_p[:, None] * d_p3
-    kl_p = springs.stiffness_p * np.linalg.norm(d_p3, axis=1)
-    sum_n3 = np.stack([np.bincount(a_p, kd_p3[:, c], n) - np.bincount(b_p, kd_p3[:, c], n)
-                       for c in range(3)], axis=1)
-    return _balance_score(sum_n3, np.bincount(a_p, kl_p, n) + np.bincount(b_p, kl_p, n), network.inner)
-
-
-def _balance_score(vector_n3, scale_n, inner_n):
-    use = np.flatnonzero(inner_n & (scale_n > 0))
-    if not use.size:
-        raise ValueError("the network has no inner node with a stiff spring; S_kL is undefined")
-    v_u3 = vector_n3[use]
-    return float(np.mean(np.sqrt(np.einsum("ij,ij->i", v_u3, v_u3)) / scale_n[use]))
-
-
 def kl_const(network, material, density="bulk"):
     """Section 5.1: k_p L_p the same for all springs, scaled by Eq. 15."""
     t0 = time.perf_counter()
@@ -106,7 +81,7 @@ def target_stress(material, eps=EPS):
 
     The nodes stay put and the rest lengths shrink to L / (1 + eps): tensions k eps L0,
     lever arms L, volume unchanged.  (Scaling a network by 1 + eps at fixed rest lengths
-    gives 1 / (1 + eps) of this, ``scenes.uniform_expansion_theory``.)
+    gives 1 / (1 + eps) of this, ``measures.uniform_expansion_theory``.)
     """
     return 3.0 * material.K * eps / (1.0 + eps)
 
@@ -184,7 +159,7 @@ class ForceBalance:
     def score(self, state):
         """The force-balance score of a state, computed once per state."""
         if state.score is None:
-            state.score = _balance_score(state.f_n3, self.scale(state.S_p), self.inner)
+            state.score = balance_score(state.f_n3, self.scale(state.S_p), self.inner)
         return state.score
 
 

@@ -1,16 +1,38 @@
-"""The Section 4 cube scene: contracts of the report and of the files it writes."""
+"""Scenes: the spec and its errors, the plan, only-what-is-asked (by counting), the report, files."""
+import glob
+import json
+import os
+
 import numpy as np
 import pytest
 from ase.io import read
 
+import ase_msm.hardy
+import ase_msm.scenes.run as scene_run
 from ase_msm import Material, random_network
 from ase_msm.cli import main
-from ase_msm.scenes import cube_scene, deviation, line_points
+from ase_msm.forces import spring_virials
+from ase_msm.hardy import HardyProbes
+from ase_msm.measures import deviation
+from ase_msm.scenes import OUTPUTS, Scene, SceneError, line_points, load_scene, run_scene, scene_from_dict
+from ase_msm.scenes.plan import describe, effects
+from ase_msm.scenes.spec import sweep_points
+
+EXAMPLES = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "examples", "scenes", "*.toml")))
+SMALL = dict(network=dict(box=[6.0, 6.0, 6.0], seed=5), files=dict(prefix="small"))
 
 
-@pytest.fixture(scope="module")
-def cube6():
-    return random_network(box=(6.0, 6.0, 6.0), seed=5)
+def small(**raw):
+    return scene_from_dict({**SMALL, **raw})
+
+
+@pytest.fixture
+def bond_builds(monkeypatch):
+    """Counts the Hardy bond-matrix builds, independently of the runner's own bookkeeping."""
+    calls = []
+    original = ase_msm.hardy.bond_matrix
+    monkeypatch.setattr(ase_msm.hardy, "bond_matrix", lambda *a, **k: calls.append(1) or original(*a, **k))
+    return calls
 
 
 def test_deviations():
@@ -19,37 +41,169 @@ def test_deviations():
     assert deviation(values, 0.0) == pytest.approx(np.sqrt(14 / 3))    # Eq. 18
 
 
-def test_line_stays_clear_of_the_border(cube6):
-    points = line_points(cube6, radius=1.0, count=11)
+def test_line_stays_clear_of_the_border():
+    net = random_network(box=(6.0, 6.0, 6.0), seed=5)
+    points = line_points(net, radius=1.0, count=11)
     assert np.allclose(points[:, 1:], 3.0)
-    assert points[0, 0] == pytest.approx(cube6.cutoff + 1.0)
-    assert points[-1, 0] == pytest.approx(6.0 - cube6.cutoff - 1.0)
+    assert points[0, 0] == pytest.approx(net.cutoff + 1.0)
+    assert points[-1, 0] == pytest.approx(6.0 - net.cutoff - 1.0)
 
 
-def test_cube_scene_report_and_files(cube6, tmp_path):
+def test_toml_round_trip(tmp_path):
+    scene = small(outputs=["young", "poisson"], load=dict(kind="uniaxial", strain=-0.02, borders="fixed_x"),
+                  stiffness=dict(variant="kL-tune", options=dict(target=1e-3)), sweep={"material.nu": [0.1, 0.3]})
+    path = tmp_path / "s.toml"
+    path.write_text(scene.to_toml())
+    assert load_scene(path)[1] == scene
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=os.path.basename)
+def test_example_scenes_load_and_plan(path):
+    raw, scene = load_scene(path)
+    points = sweep_points(raw, scene, path)
+    assert points and all(effects(s)[:2] == ["network", "stiffness"] for _, s in points)
+    assert "total" in describe(points[0][1])
+
+
+@pytest.mark.parametrize("key, value, message", [
+    ("outputs", ["hardy_lines"], "outputs = .hardy_lines.: unknown output; the vocabulary is: " + ", ".join(OUTPUTS)),
+    ("stiffness", dict(variant="kL tune"), "stiffness.variant = 'kL tune': allowed values: k const, kL const"),
+    ("load", dict(strian=0.1), "load.strian = 0.1: unknown key; allowed keys of \\[load\\]: kind, strain"),
+    ("network", dict(cutoff=-1.0), "network.cutoff = -1.0: must be > 0"),
+    ("material", dict(nu=0.5), "material.nu = 0.5"),
+    ("solver", dict(max_steps=1.5), "solver.max_steps = 1.5: must be an integer"),
+])
+def test_bad_scene_names_file_key_and_allowed(tmp_path, key, value, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(Scene().to_toml())
+    raw, _ = load_scene(path)
+    with pytest.raises(SceneError, match=f"^{path}: {message}"):
+        scene_from_dict({**raw, key: value}, str(path))
+
+
+def test_cli_errors_are_argparse_errors(tmp_path, capsys):
+    path = tmp_path / "s.toml"
+    path.write_text(small(outputs=["young"], load=dict(kind="uniaxial")).to_toml())
+    for argv, message in ([["--outputs", "bulk_stres"], "the vocabulary is"],
+                          [["--set", "load.kind=expand"], "outputs \\['young'\\] need load.kind = 'uniaxial'"],
+                          [["--set", "stiffness.variant=kL-tune", "--set", "stiffness.options.updte=1"],
+                           "allowed: eps, clamp"]):
+        with pytest.raises(SystemExit) as exit_:
+            main(["run", str(path), *argv])
+        assert exit_.value.code == 2
+        assert message.replace("\\", "") in capsys.readouterr().err
+
+
+def test_plan_follows_the_outputs():
+    assert effects(small(outputs=["kl_score"], stiffness=dict(variant="kL-tune"))) == [
+        "network", "stiffness", "tuning kL-tune", "kl_score"]
+    full = effects(small(outputs=["bulk_stress", "hardy_line", "strain_line", "trajectory"]))
+    assert full == ["network", "stiffness", "bonds line", "load", "bulk_stress scaled", "line stress scaled",
+                    "line strain scaled", "relax", "bulk_stress", "line stress", "line strain", "trajectory"]
+    assert "bonds line" not in effects(small(outputs=["bulk_stress"]))
+
+
+def test_runs_only_the_planned_effects(bond_builds):
+    tunings = []
+    original = scene_run.ikl_tune
+    scene_run.ikl_tune = lambda *a, **k: tunings.append(1) or original(*a, **k)
+    try:
+        scene = small(outputs=["bulk_stress"], stiffness=dict(variant="kL-tune"))
+        report = run_scene(scene)
+    finally:
+        scene_run.ikl_tune = original
+    assert report["effects"] == effects(scene)
+    assert not bond_builds and not tunings  # no Hardy output: no bond matrix; kL-tune: no ikL-tune
+    assert report["counts"] == dict(network=1, tuning=1, relaxation=1)
+    assert report["times"]["total"] >= sum(report["times"][e] for e in report["effects"])
+    assert list(report["metrics"]) == ["bulk_stress"]
+    with_line = run_scene(small(outputs=["bulk_stress", "hardy_line"]))
+    assert len(bond_builds) == 1 and with_line["counts"]["bond_matrix"] == 1
+
+
+def test_kl_score_alone_neither_loads_nor_relaxes():
+    before = dict(scene_run.COUNTS)
+    report = run_scene(small(outputs=["kl_score"]))
+    assert report["effects"] == ["network", "stiffness", "kl_score"]
+    assert scene_run.COUNTS["relaxation"] == before.get("relaxation", 0)
+    assert 0.05 < report["metrics"]["kl_score"]["S_kL"] < 0.2
+
+
+def test_line_stress_reads_only_the_springs_that_touch_the_probes(bond_builds):
+    """Same stress as over all springs; the virials of the untouched springs are never formed."""
+    net = random_network(box=(6.0, 6.0, 6.0), seed=5)
     material = Material(K=100.0, nu=0.3)
-    traj, xyz = tmp_path / "c.traj", tmp_path / "c.xyz"
-    report = cube_scene(cube6, material, rule="kL", trajectory=traj, extxyz=xyz)
-    assert report["converged"]
+    atoms = net.atoms
+    from ase_msm.calculator import MSMCalculator
+
+    atoms.calc = MSMCalculator(net.with_stiffness(material, "kL"), material=material)
+    atoms.positions *= 1.01
+    probes = HardyProbes(line_points(net, 1.0, 7), net.positions, net.springs.pairs_p2, 1.0)
+    assert np.array_equal(probes.touched_p, np.unique(probes.bonds.indices))
+    assert probes.touched_p.size < 0.5 * len(net.springs)
+    S_p, L_p = atoms.calc.spring_tensions(atoms)
+    full_m6 = probes.bonds @ spring_virials(atoms.positions, atoms.calc.arrays, S_p, L_p)
+    J_m = np.linalg.det(probes.deformation_gradient(atoms.positions))
+    assert np.allclose(probes.stress(atoms), full_m6 / (probes.volume * J_m)[:, None], rtol=1e-12, atol=1e-14)
+
+
+def test_cube_report_physics_and_files(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    scene = small(outputs=["bulk_stress", "hardy_line", "strain_line", "hardy_nodes", "trajectory"],
+                  stiffness=dict(variant="kL const"), material=dict(nu=0.3))
+    report = run_scene(scene)
+    line, strain, bulk = (report["metrics"][k] for k in ("hardy_line", "strain_line", "bulk_stress"))
+    assert report["relaxation"]["converged"]
     # the scaled state is affine: the strain fit returns the imposed strain exactly
-    assert np.abs(report["eps_scaled"] - 0.01).max() < 1e-12
-    assert report["Delta_t_eps_scaled"] < 1e-12
-    # relaxation moves the random network: a measurable, bounded change
-    assert 1e-5 < report["Delta_r_eps"] < 5e-3
-    assert report["Delta_r_sigma"] == pytest.approx(deviation(report["sigma_relaxed"] - report["sigma_scaled"], 0))
-    assert abs(report["mean_sigma_scaled"] / report["theory_sigma"] - 1) < 0.1
-    frames = read(traj, index=":")
-    assert len(frames) == 2
-    assert np.allclose(frames[0].positions, cube6.positions * 1.01)
-    relaxed = read(xyz)
-    assert np.allclose(relaxed.positions, frames[1].positions)
-    for name in ("hardy_sigma_22", "von_mises", "displacement"):
-        assert name in relaxed.arrays
-    assert np.allclose(relaxed.arrays["displacement"], frames[1].positions - frames[0].positions)
-    fixed = ~cube6.inner
-    assert np.all(relaxed.arrays["displacement"][fixed] == 0.0)
-    with pytest.raises(FileExistsError, match="exists"):
-        cube_scene(cube6, material, rule="kL", trajectory=traj)
+    assert np.abs(np.array(strain["scaled"]) - 0.01).max() < 1e-12 and strain["Delta_t_scaled"] < 1e-12
+    assert 1e-5 < strain["Delta_r"] < 5e-3
+    assert line["Delta_r"] == pytest.approx(deviation(np.subtract(line["relaxed"], line["scaled"]), 0))
+    assert abs(line["mean_scaled"] / line["theory"] - 1) < 0.1 and 0.8 < bulk["ratio"] < 1.0
+    frames = read("small.traj", index=":")
+    assert len(frames) == 2 and not np.array_equal(frames[0].positions, frames[1].positions)
+    for f in frames:
+        assert {"energy", "forces", "stress"} <= set(f.calc.results)
+    assert np.allclose(frames[0].positions, random_network(box=(6.0, 6.0, 6.0), seed=5).positions * 1.01)
+    nodes = read("small_nodes.xyz")
+    assert np.allclose(nodes.positions, frames[1].positions)
+    assert set(nodes.arrays) >= {"hardy_sigma_1", "von_mises", "displacement"}
+    assert not glob.glob(".part-*")
+    with pytest.raises(FileExistsError, match="small.traj exists"):
+        run_scene(scene)
+    assert os.path.getsize("small.traj") > 0
+
+
+def test_cli_run_json_set_outputs_and_plan(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    path = tmp_path / "s.toml"
+    path.write_text(small(outputs=["bulk_stress"]).to_toml())
+    before = dict(scene_run.COUNTS)
+    assert main(["run", str(path), "--plan", "--outputs", "kl_score,hardy_line"]) == 0
+    assert "bonds line" in capsys.readouterr().out and dict(scene_run.COUNTS) == before  # nothing ran
+    assert main(["run", str(path), "--json", "r.json", "--quiet", "--set", "material.nu=0.4",
+                 "--outputs", "kl_score,bulk_stress"]) == 0
+    out = capsys.readouterr().out
+    assert "network:" not in out and "bulk_stress" in out
+    data = json.loads((tmp_path / "r.json").read_text())
+    assert {"effects", "times", "metrics"} <= set(data) and "total" in data["times"]
+    assert set(data["metrics"]) == {"kl_score", "bulk_stress"}
+    nu = Material(K=100.0, nu=0.4)
+    assert data["metrics"]["bulk_stress"]["theory"] == pytest.approx(3 * nu.K * 0.01 / 1.01**2)
+    with pytest.raises(SystemExit) as exit_:
+        main(["run", str(path), "--json", "r.json"])
+    assert exit_.value.code == 2 and "r.json exists" in capsys.readouterr().err
+
+
+def test_variant_sweep_tunes_each_variant_once_and_shares_the_network():
+    raw = {**SMALL, "outputs": ["kl_score"], "sweep": {"stiffness.variant": ["k const", "kL const", "kL-tune"]}}
+    from ase_msm.scenes import run_sweep
+
+    results = run_sweep(raw, scene_from_dict(raw))
+    counts = [r["counts"] for _, r in results]
+    assert counts == [dict(network=1), {}, dict(tuning=1)]
+    assert [list(r["cached"]) for _, r in results] == [[], ["network"], ["network", "stiffness"]]
+    scores = [r["metrics"]["kl_score"]["S_kL"] for _, r in results]
+    assert scores[2] < 0.1 * scores[1]  # kL-tune balances the forces (Section 5.2)
 
 
 def test_demo_refuses_to_overwrite(tmp_path, monkeypatch):
@@ -58,19 +212,3 @@ def test_demo_refuses_to_overwrite(tmp_path, monkeypatch):
     with pytest.raises(SystemExit, match="cube.traj exists"):
         main(["demo"])
     assert (tmp_path / "cube.traj").read_bytes() == b"keep me"
-
-
-def test_compare_variants_orders_like_the_paper(tmp_path):
-    """Figures 11-12: kL-tune removes most of the relaxation that k const shows."""
-    from ase_msm.scenes import compare_variants, plot_variants
-
-    network = random_network(box=(7.0, 7.0, 7.0), seed=3)
-    reports = compare_variants(network, Material(K=100.0, nu=0.25))
-    assert list(reports) == ["k const", "kL const", "kL-tune", "ikL-tune"]
-    k, tuned = reports["k const"], reports["kL-tune"]
-    assert tuned["S_kL"] < 0.1 * k["S_kL"]
-    assert tuned["Delta_r_sigma"] < 0.2 * k["Delta_r_sigma"]
-    assert tuned["Delta_t_eps_relaxed"] < 0.2 * k["Delta_t_eps_relaxed"]
-    plot = tmp_path / "v.png"
-    plot_variants([reports], plot)
-    assert plot.stat().st_size > 1000

@@ -1,0 +1,15 @@
+"""Scenes: a declarative experiment (network, material, variant, load, solver, outputs) that
+computes only what its outputs need.  ``load_scene`` reads a TOML file, ``run_scene`` runs it,
+``run_sweep`` runs a sweep's grid, ``plan.describe`` prints what would run.
+
+The loads and measures live below (``loads``, ``measures``); they are re-exported here for
+the code that imported them from the former ``scenes`` module.
+"""
+from ..loads import expand, uniaxial_atoms
+from ..measures import deviation, uniform_expansion_theory
+from .run import COUNTS, line_points, run_scene
+from .spec import OUTPUTS, VARIANTS, Scene, SceneError, load_scene, scene_from_dict
+from .sweep import run_sweep
+
+__all__ = ["COUNTS", "OUTPUTS", "VARIANTS", "Scene", "SceneError", "deviation", "expand", "line_points",
+           "load_scene", "run_scene", "run_sweep", "scene_from_dict", "uniaxial_atoms", "uniform_expansion_theory"]

@@ -1,0 +1,293 @@
+"""A scene as data: dataclasses <-> TOML, validated with errors that name the file and key."""
+import dataclasses
+import itertools
+import json
+import sys
+from dataclasses import dataclass, field
+
+from ..material import Material
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+OUTPUTS = ("bulk_stress", "hardy_line", "hardy_nodes", "strain_line", "kl_score", "young", "poisson",
+           "spring_forces", "trajectory")
+VARIANTS = ("k const", "kL const", "kL-tune", "ikL-tune")
+TUNING_OPTIONS = {"kL-tune": ("eps", "clamp", "target", "min_change", "max_iter", "keep_modulus", "method"),
+                  "ikL-tune": ("eps", "clamp", "target", "min_change", "max_iter", "keep_modulus", "method",
+                               "update", "force_weight", "radius", "step")}
+UNIAXIAL_OUTPUTS = ("young", "poisson")
+
+
+class SceneError(ValueError):
+    """A scene file or override that cannot be run; the message names the source and key."""
+
+
+@dataclass
+class NetworkSpec:
+    kind: str = "random"
+    box: list = field(default_factory=lambda: [10.0, 10.0, 10.0])
+    min_dist: float = 0.46
+    cutoff: float = 0.885
+    seed: int = 1
+    max_rejections: int = 10_000
+    shape: list = field(default_factory=lambda: [10, 10, 10])
+    spacing: float = 1.0
+    path: str = ""
+
+
+@dataclass
+class MaterialSpec:
+    K: float = 100.0
+    nu: float = 0.25
+    E: float = 0.0  # 0: not given; E and nu then define the material instead of K and nu
+
+
+@dataclass
+class StiffnessSpec:
+    variant: str = "k const"
+    density: str = "bulk"
+    options: dict = field(default_factory=dict)
+
+
+@dataclass
+class LoadSpec:
+    kind: str = "expand"
+    strain: float = 0.01
+    borders: str = "frozen"
+
+
+@dataclass
+class SolverSpec:
+    name: str = "newton"
+    fmax: float = 1e-8
+    max_steps: int = 1000
+
+
+@dataclass
+class HardySpec:
+    radius: float = 1.5  # in units of the mean spring length <L>
+    points: int = 61
+    axis: int = 0
+    component: int = 1
+
+
+@dataclass
+class FilesSpec:
+    prefix: str = "scene"
+    slab: float = 1.0  # spring_forces: thickness of the slab through the middle (z), in Angstrom
+
+
+@dataclass
+class Scene:
+    name: str = "scene"
+    outputs: list = field(default_factory=lambda: ["bulk_stress"])
+    network: NetworkSpec = field(default_factory=NetworkSpec)
+    material: MaterialSpec = field(default_factory=MaterialSpec)
+    stiffness: StiffnessSpec = field(default_factory=StiffnessSpec)
+    load: LoadSpec = field(default_factory=LoadSpec)
+    solver: SolverSpec = field(default_factory=SolverSpec)
+    hardy: HardySpec = field(default_factory=HardySpec)
+    files: FilesSpec = field(default_factory=FilesSpec)
+    sweep: dict = field(default_factory=dict)
+
+    def to_dict(self):
+        return dataclasses.asdict(self)
+
+    def to_toml(self):
+        return to_toml(self.to_dict())
+
+
+SECTIONS = {"network": NetworkSpec, "material": MaterialSpec, "stiffness": StiffnessSpec, "load": LoadSpec,
+            "solver": SolverSpec, "hardy": HardySpec, "files": FilesSpec}
+CHOICES = {"network.kind": ("random", "lattice", "file"), "stiffness.variant": VARIANTS,
+           "stiffness.density": ("bulk", "body"), "load.kind": ("expand", "uniaxial"),
+           "load.borders": ("frozen", "fixed_x"), "solver.name": ("newton", "fire", "lbfgs"),
+           "hardy.axis": (0, 1, 2), "hardy.component": (0, 1, 2, 3, 4, 5)}
+POSITIVE = ("network.min_dist", "network.cutoff", "network.max_rejections", "network.spacing", "material.K",
+            "solver.fmax", "solver.max_steps", "hardy.radius", "hardy.points", "files.slab")
+
+
+def _fail(source, key, value, reason):
+    raise SceneError(f"{source}: {key} = {value!r}: {reason}")
+
+
+def _check_value(source, key, value, default):
+    if key in CHOICES:
+        if value not in CHOICES[key]:
+            _fail(source, key, value, f"allowed values: {', '.join(map(str, CHOICES[key]))}")
+        return value
+    if isinstance(default, bool) or isinstance(default, str):
+        if type(value) is not type(default):
+            _fail(source, key, value, f"must be a {type(default).__name__}")
+        return value
+    if isinstance(default, (int, float)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value:
+            _fail(source, key, value, "must be a number")
+        if isinstance(default, int) and not isinstance(value, int):
+            _fail(source, key, value, "must be an integer")
+        if key in POSITIVE and not value > 0:
+            _fail(source, key, value, "must be > 0")
+        return type(default)(value)
+    if isinstance(default, list):
+        if not (isinstance(value, list) and len(value) == 3 and all(isinstance(v, (int, float)) and v > 0
+                                                                  for v in value)):
+            _fail(source, key, value, "must be a list of three positive numbers")
+        return [type(default[0])(v) for v in value]
+    if isinstance(default, dict):
+        if not isinstance(value, dict):
+            _fail(source, key, value, "must be a table")
+        return dict(value)
+    raise AssertionError(key)  # pragma: no cover - every field has one of the types above
+
+
+def _section(source, name, raw):
+    cls = SECTIONS[name]
+    if not isinstance(raw, dict):
+        _fail(source, name, raw, "must be a table")
+    defaults = cls()
+    allowed = [f.name for f in dataclasses.fields(cls)]
+    values = {}
+    for key, value in raw.items():
+        if key not in allowed:
+            _fail(source, f"{name}.{key}", value, f"unknown key; allowed keys of [{name}]: {', '.join(allowed)}")
+        values[key] = _check_value(source, f"{name}.{key}", value, getattr(defaults, key))
+    return cls(**values)
+
+
+def scene_from_dict(raw, source="<scene>"):
+    """Validate a raw (TOML-shaped) dict and return a Scene."""
+    allowed = [f.name for f in dataclasses.fields(Scene)]
+    for key, value in raw.items():
+        if key not in allowed:
+            _fail(source, key, value, f"unknown key; allowed top-level keys: {', '.join(allowed)}")
+    values = {name: _section(source, name, raw[name]) for name in SECTIONS if name in raw}
+    name = raw.get("name", "scene")
+    if not isinstance(name, str) or not name:
+        _fail(source, "name", name, "must be a non-empty string")
+    outputs = raw.get("outputs", Scene().outputs)
+    if isinstance(outputs, str):
+        outputs = [o.strip() for o in outputs.split(",") if o.strip()]
+    if not isinstance(outputs, list):
+        _fail(source, "outputs", outputs, f"must be a list of names from: {', '.join(OUTPUTS)}")
+    for output in outputs:
+        if output not in OUTPUTS:
+            _fail(source, "outputs", output, f"unknown output; the vocabulary is: {', '.join(OUTPUTS)}")
+    sweep = raw.get("sweep", {})
+    if not isinstance(sweep, dict):
+        _fail(source, "sweep", sweep, "must be a table of dotted keys -> lists of values")
+    scene = Scene(name=name, outputs=list(dict.fromkeys(outputs)), sweep=dict(sweep), **values)
+    _check_scene(scene, source)
+    for key, values_ in sweep.items():
+        if not isinstance(values_, list) or not values_:
+            _fail(source, f"sweep.{key}", values_, "must be a non-empty list of values")
+        for value in values_:  # each value must make a valid scene on its own
+            override(dict(raw, sweep={}), key, value, source, f"sweep.{key}")
+    return scene
+
+
+def _check_scene(scene, source):
+    uniaxial = [o for o in scene.outputs if o in UNIAXIAL_OUTPUTS]
+    if uniaxial and scene.load.kind != "uniaxial":
+        _fail(source, "load.kind", scene.load.kind, f"outputs {uniaxial} need load.kind = 'uniaxial'")
+    if scene.network.kind == "file" and not scene.network.path:
+        _fail(source, "network.path", "", "network.kind = 'file' needs a path")
+    options = scene.stiffness.options
+    allowed = TUNING_OPTIONS.get(scene.stiffness.variant, ())
+    for key, value in options.items():
+        if key not in allowed:
+            _fail(source, f"stiffness.options.{key}", value, f"not an option of {scene.stiffness.variant!r}; "
+                  f"allowed: {', '.join(allowed) or 'none'}")
+    try:
+        material_of(scene)
+    except ValueError as error:
+        key = "material.E" if scene.material.E else "material.nu"
+        _fail(source, key, getattr(scene.material, key.split(".")[1]), str(error))
+
+
+def material_of(scene):
+    """The scene's Material: from K and nu, or from E and nu when E is given."""
+    m = scene.material
+    return Material.from_E_nu(m.E, m.nu) if m.E else Material(K=m.K, nu=m.nu)
+
+
+def parse_value(text):
+    """A --set value: TOML syntax (0.4, true, [1, 2, 3], "x") or else the bare string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def override(raw, key, value, source="<scene>", label=None):
+    """A validated Scene from ``raw`` with the dotted ``key`` set to ``value`` (raw is not changed)."""
+    raw = json.loads(json.dumps(raw))
+    parts = key.split(".")
+    node = raw
+    for part in parts[:-1]:
+        if part not in node and part not in SECTIONS and part != "options":
+            _fail(source, label or key, value, f"unknown section {part!r}; sections: {', '.join(SECTIONS)}")
+        node = node.setdefault(part, {})
+        if not isinstance(node, dict):
+            _fail(source, label or key, value, f"{part!r} is not a table")
+    node[parts[-1]] = value
+    return raw, scene_from_dict(raw, source)
+
+
+def load_scene(path, sets=(), outputs=None):
+    """Read a scene file; apply ``sets`` ("dotted.key=value" strings) and an ``outputs`` list."""
+    path = str(path)
+    try:
+        with open(path, "rb") as handle:
+            raw = tomllib.load(handle)
+    except OSError as error:
+        raise SceneError(f"{path}: cannot read: {error.strerror}") from error
+    except tomllib.TOMLDecodeError as error:
+        raise SceneError(f"{path}: not valid TOML: {error}") from error
+    if outputs is not None:
+        raw["outputs"] = outputs
+    for item in sets:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise SceneError(f"{path}: --set {item!r}: expected dotted.key=value")
+        raw, _ = override(raw, key.strip(), parse_value(text.strip()), f"{path} (--set {item})")
+    return raw, scene_from_dict(raw, path)
+
+
+def sweep_points(raw, scene, source="<scene>"):
+    """[(point, Scene)] over the product of the sweep's value lists (one point without a sweep)."""
+    keys = list(scene.sweep)
+    base = dict(raw, sweep={})
+    points = []
+    for combo in itertools.product(*(scene.sweep[k] for k in keys)):
+        current = base
+        for key, value in zip(keys, combo):
+            current, _ = override(current, key, value, source, f"sweep.{key}")
+        points.append((dict(zip(keys, combo)), scene_from_dict(current, source)))
+    return points
+
+
+def _toml_value(value):
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{json.dumps(k)} = {_toml_value(v)}" for k, v in value.items()) + "}"
+    raise TypeError(f"cannot write {value!r} as TOML")
+
+
+def to_toml(data):
+    """A scene dict (``Scene.to_dict``) as TOML text that ``tomllib`` reads back to the same dict."""
+    lines = [f"{k} = {_toml_value(v)}" for k, v in data.items() if not isinstance(v, dict) or k == "sweep"]
+    for name, table in data.items():
+        if isinstance(table, dict) and name != "sweep":
+            lines.append(f"\n[{name}]")
+            lines += [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+    return "\n".join(lines) + "\n"
