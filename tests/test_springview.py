@@ -1,0 +1,174 @@
+"""Per-spring force parts (Section 3), their pictures and the extxyz fields ase gui colours by."""
+import os
+
+import numpy as np
+import pytest
+from ase.io import read
+
+from ase_msm import Material, MSMCalculator, hardy_stresses
+from ase_msm import springview as sv
+from ase_msm.files import write_atomically
+
+from conftest import jiggle, strained
+from gui_colours import gui_colours
+
+
+def jiggled(network, nu, strain=0.01, noise=0.02):
+    material = Material(K=100.0, nu=nu)
+    atoms = strained(network, network.with_stiffness(material, "kL"), material, strain)
+    atoms.positions = jiggle(atoms.positions, noise)
+    return atoms
+
+
+@pytest.mark.parametrize("nu", [0.4, 0.0, -0.9])
+def test_parts_sum_to_the_kernels_tension(small_random, nu):
+    atoms = jiggled(small_random, nu)
+    parts = sv.spring_force_parts(atoms)
+    S_p, _ = atoms.calc.spring_tensions(atoms)
+    np.testing.assert_array_equal(parts["total_p"], S_p)
+    assert np.abs(parts["dispersive_p"]).max() > 0.1 * np.abs(S_p).max()
+    assert np.abs(parts["direct_p"] + parts["dispersive_p"] - S_p).max() <= 1e-13 * np.abs(S_p).max()
+
+
+def test_no_dispersion_no_dispersive_part(small_random):
+    atoms = jiggled(small_random, 0.25)
+    assert atoms.calc.D == 0.0
+    parts = sv.spring_force_parts(atoms)
+    assert not parts["dispersive_p"].any()
+    np.testing.assert_array_equal(parts["direct_p"], parts["total_p"])
+
+
+@pytest.mark.parametrize("nu", [0.4, -0.5])
+@pytest.mark.parametrize("strain", [-0.05, 0.05])
+def test_signs_under_uniaxial_strain(lattice, nu, strain):
+    """Scale x only: springs with an x component change length, springs in the y-z plane
+    do not.  Compressed springs push (direct > 0); every node collects J of the sign of
+    -strain * D and hands it to all its springs, the y-z ones included."""
+    material = Material(K=100.0, nu=nu)
+    atoms = lattice.atoms
+    atoms.calc = MSMCalculator(lattice.with_stiffness(material), material=material)
+    atoms.positions[:, 0] *= 1.0 + strain
+    parts = sv.spring_force_parts(atoms)
+    d_p3 = atoms.positions[atoms.calc.arrays.b_p] - atoms.positions[atoms.calc.arrays.a_p]
+    along_x = np.abs(d_p3[:, 0]) > 1e-9
+    assert along_x.any() and (~along_x).any()
+    assert np.all(np.sign(parts["direct_p"][along_x]) == -np.sign(strain))
+    assert np.abs(parts["direct_p"][~along_x]).max() < 1e-12
+    assert np.all(np.sign(parts["dispersive_p"]) == -np.sign(strain) * np.sign(material.D))
+    np.testing.assert_array_equal(parts["total_p"][~along_x], parts["dispersive_p"][~along_x])
+
+
+def test_spring_values_strain_and_stiffness(small_random):
+    atoms = jiggled(small_random, 0.3)
+    values = sv.spring_values(atoms)
+    springs = atoms.calc.springs
+    np.testing.assert_array_equal(values["stiffness_p"], springs.stiffness_p)
+    assert np.allclose(values["length_p"], springs.rest_length_p * (1.0 + values["strain_p"]), rtol=1e-14)
+    assert set(sv.PARTS) <= set(values)
+
+
+def test_force_parts_png_written_once(small_random, tmp_path):
+    atoms = jiggled(small_random, 0.0, strain=-0.1)
+    path = tmp_path / "parts.png"
+    assert sv.plot_force_parts(atoms, path) == os.fspath(path)
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(FileExistsError, match="overwrite=True"):
+        sv.plot_force_parts(atoms, path)
+    assert path.read_bytes() == data
+    sv.plot_spring_slab(atoms, sv.spring_values(atoms)["strain_p"], tmp_path / "strain.png", axis=0,
+                        slab=(1.0, 2.0), label="strain")
+    sv.plot_force_parts([atoms, atoms], path, labels=["a", "b"], overwrite=True)
+    assert path.read_bytes() != data
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["parts.png", "strain.png"]  # no temporaries
+
+
+def test_plot_refuses_bad_input(small_random, tmp_path):
+    atoms = jiggled(small_random, 0.3)
+    with pytest.raises(ValueError, match="one value per spring"):
+        sv.plot_spring_slab(atoms, np.ones(3), tmp_path / "a.png")
+    with pytest.raises(ValueError, match="no spring"):
+        sv.plot_force_parts(atoms, tmp_path / "a.png", slab=(50.0, 60.0))
+    with pytest.raises(ValueError, match="axis=3"):
+        sv.plot_force_parts(atoms, tmp_path / "a.png", axis=3)
+    with pytest.raises(ValueError, match=r"\.png"):
+        sv.plot_force_parts(atoms, tmp_path / "a.jpeg")
+    atoms.calc = None
+    with pytest.raises(ValueError, match="MSMCalculator"):
+        sv.spring_force_parts(atoms)
+    assert not list(tmp_path.iterdir())
+
+
+def test_atomic_writer_leaves_nothing_on_failure(tmp_path):
+    def fail(handle):
+        handle.write("half")
+        raise RuntimeError("interrupted")
+
+    with pytest.raises(RuntimeError):
+        write_atomically(tmp_path / "x.txt", fail)
+    assert not list(tmp_path.iterdir())
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        write_atomically(tmp_path / "no" / "x.txt", print)
+
+
+def colourable(atoms):
+    """Every per-atom array ase gui offers (as ColorWindow lists them) colours without error."""
+    keys = [k for k in atoms.arrays if k not in ("numbers", "positions")]
+    for key in keys:
+        colours = gui_colours(atoms, key)
+        assert len(colours) == len(atoms) and len(set(colours)) > 1, key
+    return keys
+
+
+def test_spring_midpoints_extxyz(small_random, tmp_path):
+    atoms = jiggled(small_random, 0.4)
+    values = sv.spring_values(atoms)
+    path = tmp_path / "springs.xyz"
+    sv.write_spring_midpoints(path, atoms, values)
+    back = read(path)
+    calc = atoms.calc
+    assert len(back) == len(calc.springs)
+    np.testing.assert_allclose(back.positions, 0.5 * (atoms.positions[calc.arrays.a_p] + atoms.positions[calc.arrays.b_p]),
+                               atol=1e-7)
+    for name, value in values.items():
+        np.testing.assert_allclose(back.get_array(name[:-2]), value, rtol=1e-7, atol=1e-7 * np.abs(value).max())
+    np.testing.assert_array_equal(np.stack([back.get_array("node_a"), back.get_array("node_b")], 1),
+                                  calc.springs.pairs_p2)
+    assert {"total", "direct", "dispersive", "strain", "stiffness"} <= set(colourable(back))
+    with pytest.raises(FileExistsError):
+        sv.write_spring_midpoints(path, atoms, values)
+
+
+def test_node_extxyz_fields_colour_in_ase_gui(small_random, tmp_path):
+    atoms = jiggled(small_random, 0.3)
+    reference = small_random.positions
+    stress_n6 = hardy_stresses(atoms)
+    fields = sv.node_fields(atoms, reference, stress_n6)
+    assert all(v.shape == (len(atoms),) for v in fields.values())
+    np.testing.assert_allclose(fields["disp"] ** 2, sum(fields[f"disp_{c}"] ** 2 for c in "xyz"), rtol=1e-12)
+    np.testing.assert_array_equal(fields["hardy_yz"], stress_n6[:, 3])
+    stress = atoms.get_stress()
+    path = tmp_path / "nodes.xyz"
+    sv.write_node_extxyz(path, atoms, fields)
+    back = read(path)
+    assert back.calc.get_potential_energy() == pytest.approx(atoms.get_potential_energy(), rel=1e-8)
+    np.testing.assert_allclose(back.get_forces(), atoms.get_forces(), atol=1e-7 * np.abs(atoms.get_forces()).max())
+    np.testing.assert_allclose(back.get_stress(), stress, rtol=1e-7)
+    assert len(back.constraints) == 1  # FixAtoms of the non-inner nodes, as move_mask
+    keys = colourable(back)
+    assert {"disp", "disp_x", "hardy_xx", "hardy_xy", "von_mises"} <= set(keys)
+    # the old N x 3 "displacement" array is what ase gui's colour code rejects
+    back.set_array("displacement", atoms.positions - reference)
+    with pytest.raises(TypeError):
+        gui_colours(back, "displacement")
+
+
+def test_node_fields_refuse_wrong_shapes(small_random):
+    atoms = small_random.atoms
+    with pytest.raises(ValueError, match="reference positions"):
+        sv.node_fields(atoms, atoms.positions[:-1])
+    with pytest.raises(ValueError, match="hardy_stress"):
+        sv.node_fields(atoms, atoms.positions, np.zeros((len(atoms), 3)))
+    with pytest.raises(ValueError, match="scalars"):
+        sv.write_node_extxyz("never.xyz", atoms, {"u": atoms.positions})
+    assert not os.path.exists("never.xyz")
