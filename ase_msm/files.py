@@ -26,6 +26,7 @@ def write_atomically(path, write, overwrite=False, binary=False):
     try:
         with os.fdopen(fd, "wb" if binary else "w") as handle:
             write(handle)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file the usual mode
         if overwrite:
             os.replace(tmp, path)
         else:
@@ -36,3 +37,9 @@ def write_atomically(path, write, overwrite=False, binary=False):
             os.unlink(tmp)
         raise
     return path
+
+
+def _umask():
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

@@ -32,7 +32,7 @@ TITLES = {"total_p": "total", "direct_p": "direct", "dispersive_p": "dispersive"
 VOIGT_NAMES = tuple("xyz"[i] + "xyz"[j] for i, j in zip(VOIGT_I, VOIGT_J))  # xx yy zz yz xz xy
 
 
-def _calculator(atoms):
+def msm_calculator(atoms):
     if not isinstance(atoms.calc, MSMCalculator):
         raise ValueError(f"atoms.calc is {type(atoms.calc).__name__}; spring forces need an MSMCalculator")
     return atoms.calc
@@ -40,7 +40,7 @@ def _calculator(atoms):
 
 def _kernel(atoms):
     """The attached calculator's kernel at ``atoms``: (calc, S_p, L_p, J_n)."""
-    calc = _calculator(atoms)
+    calc = msm_calculator(atoms)
     positions = finite_points(atoms.positions)
     if len(positions) != calc.springs.n_nodes:
         raise ValueError(f"atoms has {len(positions)} nodes but the spring table is for {calc.springs.n_nodes}")
@@ -86,7 +86,7 @@ def slab_springs(atoms, axis=2, slab=None):
     ``slab``: (lo, hi) in Å, or a thickness centred on the middle of the nodes along
     ``axis``; default one mean rest length.
     """
-    calc = _calculator(atoms)
+    calc = msm_calculator(atoms)
     if axis not in (0, 1, 2):
         raise ValueError(f"axis={axis!r}; choose 0, 1 or 2 (x, y, z)")
     x = finite_points(atoms.positions)
@@ -129,7 +129,7 @@ def _draw(rows, path, axis, slab, titles, label, vmax, overwrite, cmap="coolwarm
     u, v = [c for c in range(3) if c != axis]
     drawn = []  # everything checked before a figure exists
     for atoms, columns, row_label in rows:
-        calc = _calculator(atoms)
+        calc = msm_calculator(atoms)
         select_p = slab_springs(atoms, axis, slab)
         x = atoms.positions
         segments = np.stack([x[calc.arrays.a_p[select_p]][:, [u, v]], x[calc.arrays.b_p[select_p]][:, [u, v]]], axis=1)
@@ -203,7 +203,7 @@ def plot_force_parts(atoms, path, axis=2, slab=None, labels=None, vmax=None, ove
     return _draw(rows, path, axis, slab, [TITLES[name] for name in PARTS], label, vmax, overwrite)
 
 
-def _scalar_arrays(name_values, count):
+def scalar_arrays(name_values, count):
     """{name without the _p / _n suffix: (count,) float array}, checked."""
     out = {}
     for name, values in name_values.items():
@@ -226,11 +226,11 @@ def write_spring_midpoints(path, atoms, parts, overwrite=False):
     ``parts`` as from ``spring_force_parts`` or ``spring_values`` (keys lose their "_p");
     the nodes each spring joins travel as the integer arrays node_a and node_b.
     """
-    calc = _calculator(atoms)
+    calc = msm_calculator(atoms)
     x = finite_points(atoms.positions)
     a_p, b_p = calc.arrays.a_p, calc.arrays.b_p
     frame = Atoms(symbols=["X"] * len(a_p), positions=0.5 * (x[a_p] + x[b_p]), cell=atoms.cell, pbc=atoms.pbc)
-    for name, values in _scalar_arrays(parts, len(a_p)).items():
+    for name, values in scalar_arrays(parts, len(a_p)).items():
         frame.set_array(name, values)
     frame.set_array("node_a", a_p.astype(np.int64))
     frame.set_array("node_b", b_p.astype(np.int64))
@@ -263,7 +263,7 @@ def write_node_extxyz(path, atoms, fields, overwrite=False):
     it for this state.  Constraints travel as ase's move_mask.
     """
     frame = atoms.copy()
-    for name, values in _scalar_arrays(fields, len(atoms)).items():
+    for name, values in scalar_arrays(fields, len(atoms)).items():
         frame.set_array(name, values)
     if atoms.calc is not None:
         results = dict(energy=atoms.get_potential_energy(), forces=atoms.get_forces())

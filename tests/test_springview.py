@@ -107,6 +107,10 @@ def test_atomic_writer_leaves_nothing_on_failure(tmp_path):
     with pytest.raises(RuntimeError):
         write_atomically(tmp_path / "x.txt", fail)
     assert not list(tmp_path.iterdir())
+    path = write_atomically(tmp_path / "x.txt", lambda handle: handle.write("whole"))
+    mask = os.umask(0o022)
+    os.umask(mask)
+    assert os.stat(path).st_mode & 0o777 == 0o666 & ~mask
     with pytest.raises(FileNotFoundError, match="does not exist"):
         write_atomically(tmp_path / "no" / "x.txt", print)
 
