@@ -166,8 +166,8 @@ def test_cube_report_physics_and_files(tmp_path, monkeypatch):
     assert np.allclose(frames[0].positions, random_network(box=(6.0, 6.0, 6.0), seed=5).positions * 1.01)
     nodes = read("small_nodes.xyz")
     assert np.allclose(nodes.positions, frames[1].positions)
-    assert set(nodes.arrays) >= {"hardy_sigma_1", "von_mises", "displacement"}
-    assert not glob.glob(".part-*")
+    assert set(nodes.arrays) >= {"hardy_yy", "von_mises", "disp"}
+    assert not glob.glob(".*.part")
     with pytest.raises(FileExistsError, match="small.traj exists"):
         run_scene(scene)
     assert os.path.getsize("small.traj") > 0

@@ -77,17 +77,13 @@ def run_command(args):
     for point, report in results:
         print(format_report(report, point))
     if args.json:
-        from .files import atomic
+        from ..files import write_atomically
 
         data = results[0][1] if not scene.sweep else [dict(point=p, **r) for p, r in results]
-        atomic(args.json, lambda tmp: _dump(tmp, data))
+        write_atomically(args.json, lambda handle: json.dump(data, handle, indent=1, default=float),
+                         overwrite=args.overwrite)
         print(f"wrote {args.json}")
     return 0 if all(r.get("relaxation", {}).get("converged", True) and "failed" not in r for _, r in results) else 1
-
-
-def _dump(path, data):
-    with open(path, "w") as handle:
-        json.dump(data, handle, indent=1, default=float)
 
 
 def format_report(report, point=None):
@@ -124,9 +120,9 @@ def pareto_command(args):
         rows = pareto_rows(quick=args.quick, logfile=None if args.quiet else sys.stdout)
     print(format_table(rows))
     if args.csv:
-        write_csv(rows, args.csv)
+        write_csv(rows, args.csv, args.overwrite)
         print(f"wrote {args.csv}")
     if args.plot:
-        plot_pareto(rows, args.plot)
+        plot_pareto(rows, args.plot, args.overwrite)
         print(f"wrote {args.plot}")
     return 0

@@ -172,7 +172,7 @@ def _pyplot():
 
 def plot_variants(reports_by_seed, path):
     """Bar plot of the VARIANT_METRICS per variant (mean and spread over seeds) to a new ``path``."""
-    from .files import atomic
+    from ..files import write_atomically
 
     plt = _pyplot()
     names = list(reports_by_seed[0])
@@ -183,16 +183,14 @@ def plot_variants(reports_by_seed, path):
         ax.set_title(label)
         ax.tick_params(axis="x", labelrotation=20)
     fig.tight_layout()
-    atomic(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+    write_atomically(path, lambda handle: fig.savefig(handle, dpi=120, format="png"), binary=True)
     plt.close(fig)
 
 
 def plot_sweep(rows, path):
     """Figure 14: E / E_theory against <S>, one line per variant, to a new file ``path``."""
-    from .files import atomic
+    from ..files import write_atomically
 
-    if os.path.exists(path):
-        raise FileExistsError(f"{path} exists; remove it or choose another name")
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for name in dict.fromkeys(row["variant"] for row in rows):
@@ -203,5 +201,5 @@ def plot_sweep(rows, path):
     ax.set_ylabel("E / E_theory (Eq. 24)")
     ax.legend()
     fig.tight_layout()
-    atomic(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+    write_atomically(path, lambda handle: fig.savefig(handle, dpi=120, format="png"), binary=True)
     plt.close(fig)

@@ -135,13 +135,14 @@ def run_scene(scene, logfile=None, cache=None, overwrite=False):
     if "kl_score" in outputs:
         metrics["kl_score"] = dict(S_kL=run.effect("kl_score", lambda: measures.kl_score(network, springs)))
     if outputs - {"kl_score"}:
-        _mechanics(run, scene, network, springs, material, paths, net_key, _key(table_key, scene.stiffness))
+        _mechanics(run, scene, network, springs, material, paths, overwrite, net_key,
+                   _key(table_key, scene.stiffness))
     report["times"]["total"] = time.perf_counter() - t_start
     report["counts"] = dict(report["counts"])
     return report
 
 
-def _mechanics(run, scene, network, springs, material, paths, net_key, table_key):
+def _mechanics(run, scene, network, springs, material, paths, overwrite, net_key, table_key):
     outputs, metrics, load = set(scene.outputs), run.report["metrics"], scene.load
     probes = None
     if outputs & {"hardy_line", "strain_line"}:
@@ -193,7 +194,7 @@ def _mechanics(run, scene, network, springs, material, paths, net_key, table_key
         metrics["strain_line"] = _profile(probes, scaled["eps"], eps, load.strain if theory else None, "eps")
     if "hardy_nodes" in outputs:
         metrics["hardy_nodes"] = run.effect("node stress", lambda: scene_files.node_stress(
-            nodes, atoms, scaled_positions, c, paths.get("hardy_nodes")))
+            nodes, atoms, scaled_positions, c, paths.get("hardy_nodes"), overwrite))
     if "young" in outputs:
         metrics["young"] = run.effect("young", lambda: _young(atoms, network, load.strain, material))
     if "poisson" in outputs:
@@ -203,11 +204,11 @@ def _mechanics(run, scene, network, springs, material, paths, net_key, table_key
                                   eps_lateral=eps_lat)
     if "spring_forces" in outputs:
         metrics["spring_forces"] = run.effect("spring_forces", lambda: scene_files.spring_forces(
-            atoms, network, scene.files.slab, paths["spring_forces"]))
+            atoms, scene.files.slab, paths["spring_forces"], overwrite))
     if "trajectory" in outputs:
         metrics["trajectory"] = run.effect("trajectory", lambda: scene_files.write_trajectory(
-            paths["trajectory"], scaled_frame, scene_files.frame(atoms, scaled_frame.calc.results.get("stress")
-                                                                 is not None)))
+            paths["trajectory"], scaled_frame, scene_files.frame(atoms, "stress" in scaled_frame.calc.results),
+            overwrite=overwrite))
     run.report["files"] = dict(paths)
 
 

@@ -1,0 +1,196 @@
+"""What accuracy costs in time: a grid of knobs over the cube and block scenes, rows with
+mean and spread over seeds, and the Pareto-optimal rows of each measure against time.
+
+Each row is one setting (variant, cutoff, probe radius, solver and tolerance, nu); the
+cube measures are set against the cube scene's time, the block measures against the
+block scene's, and ``t_total`` is their sum.  A stage's time counts in every row that
+uses it, even when a sweep's cache shared it between rows (``report['cached']``).
+"""
+import csv
+import itertools
+import time
+
+import numpy as np
+
+from .run import run_scene
+from .spec import VARIANTS, scene_from_dict
+
+BOXES = dict(cube_box=[10.0, 10.0, 10.0], block_box=[35.0, 7.5, 7.5])
+FULL = dict(seeds=(1, 2), variants=VARIANTS, cutoffs=(0.80, 0.885, 0.97), radii=(1.0, 1.5, 2.5),
+            solvers=(("newton", 1e-8), ("newton", 1e-4), ("fire", 1e-4)), nus=(0.45, 0.25, -0.9))
+QUICK = dict(seeds=(1,), variants=VARIANTS, cutoffs=(0.885,), radii=(1.0, 1.5),
+             solvers=(("newton", 1e-8), ("fire", 1e-4)), nus=(0.25,))
+KNOBS = ("variant", "cutoff", "radius", "solver", "fmax", "nu")
+# (column, scene, metric path or callable, error used for the front: value -> >= 0)
+MEASURES = [("Dt_e22", "cube", ("strain_line", "Delta_t_relaxed"), abs),
+            ("Dr_s22", "cube", ("hardy_line", "Delta_r"), abs),
+            ("Dt_s22", "cube", ("hardy_line", "Delta_t_relaxed"), abs),
+            ("Dt_s22_rel", "cube", lambda r: r["metrics"]["hardy_line"]["Delta_t_relaxed"]
+             / r["metrics"]["hardy_line"]["theory"], abs),
+            ("bulk_ratio", "cube", ("bulk_stress", "ratio"), lambda v: abs(v - 1)),
+            ("fmax_cube", "cube", lambda r: r["relaxation"]["fmax"], abs),
+            ("E_ratio", "block", ("young", "E_ratio"), lambda v: abs(v - 1)),
+            ("nu_err", "block", ("poisson", "error"), abs),
+            ("fmax_block", "block", lambda r: r["relaxation"]["fmax"], abs)]
+STAGES = ("network", "tuning", "relax", "hardy", "measure")
+
+
+def _scene(kind, box, seed, variant, cutoff, radius, solver, fmax, nu):
+    cube = kind == "cube"
+    return scene_from_dict(dict(
+        name=f"{kind} {variant} c{cutoff} R{radius} {solver} {fmax:g} nu{nu} s{seed}",
+        outputs=["bulk_stress", "hardy_line", "strain_line"] if cube else ["young", "poisson"],
+        network=dict(box=list(box), min_dist=0.46, cutoff=cutoff, seed=seed),
+        material=dict(K=100.0, nu=nu), stiffness=dict(variant=variant), hardy=dict(radius=radius),
+        load=dict(kind="expand", strain=0.01) if cube else dict(kind="uniaxial", strain=-0.01),
+        solver=dict(name=solver, fmax=fmax, max_steps=1000 if solver == "newton" else 2000)))
+
+
+def _stage_times(report):
+    """Seconds per stage, the cache's shares included: network, tuning (table and tuning),
+    relax (load and relaxation), hardy (bond matrix and line profiles), measure (the rest)."""
+    cost = {**report["cached"], **{k: v for k, v in report["times"].items() if k != "total"}}
+    out = dict.fromkeys(STAGES, 0.0)
+    for name, seconds in cost.items():
+        stage = ("network" if name == "network" else "tuning" if name == "stiffness" or name.startswith("tuning")
+                 else "relax" if name in ("load", "relax") else "hardy" if "line" in name else "measure")
+        out[stage] += seconds
+    return out
+
+
+def _value(report, where):
+    return where(report) if callable(where) else report["metrics"][where[0]][where[1]]
+
+
+def pareto_rows(quick=False, logfile=None, grid=None):
+    """The grid's rows (``grid`` overrides keys of FULL / QUICK / BOXES): knobs, then
+    ``<measure>``/``<measure>_sd`` and ``t_<stage>``/``_sd`` (mean and spread over seeds), ``t_cube``, ``t_block``, ``t_total`` and ``front`` (the
+    measures for which the row is Pareto-optimal against its scene's time)."""
+    grid = {**BOXES, **(QUICK if quick else FULL), **(grid or {})}
+    samples = {}
+    t0 = time.perf_counter()
+    groups = list(itertools.product(grid["seeds"], grid["cutoffs"], grid["nus"]))
+    for i, (seed, cutoff, nu) in enumerate(groups):
+        for kind in ("cube", "block"):
+            cache = {}  # shared by the rows of one network and material: no repeated build, tuning, relaxation
+            for variant, (solver, fmax), radius in itertools.product(grid["variants"], grid["solvers"],
+                                                                     grid["radii"] if kind == "cube" else [None]):
+                scene = _scene(kind, grid[f"{kind}_box"], seed, variant, cutoff, radius or 1.5, solver, fmax, nu)
+                report = run_scene(scene, cache=cache)
+                for r in (grid["radii"] if radius is None else [radius]):
+                    samples.setdefault((variant, cutoff, r, solver, fmax, nu), {}).setdefault(kind, []).append(report)
+        if logfile is not None:
+            logfile.write(f"pareto: {time.strftime('%H:%M:%S')} group {i + 1}/{len(groups)} (seed {seed}, cutoff "
+                          f"{cutoff}, nu {nu}) done, {time.perf_counter() - t0:.1f} s\n")
+            logfile.flush()
+    rows = [_row(knobs, by_kind) for knobs, by_kind in samples.items()]
+    mark_fronts(rows)
+    return rows
+
+
+def _row(knobs, by_kind):
+    row = dict(zip(KNOBS, knobs))
+    for name, kind, where, _ in MEASURES:
+        values = np.array([_value(r, where) for r in by_kind[kind]])
+        row[name], row[f"{name}_sd"] = float(values.mean()), float(values.std())
+    for kind in ("cube", "block"):
+        stages = [_stage_times(r) for r in by_kind[kind]]
+        totals = np.array([sum(s.values()) for s in stages])
+        for stage in STAGES:
+            values = np.array([s[stage] for s in stages])
+            if values.any():
+                row[f"t_{kind}_{stage}"] = float(values.mean())
+        row[f"t_{kind}"], row[f"t_{kind}_sd"] = float(totals.mean()), float(totals.std())
+    row["t_total"] = row["t_cube"] + row["t_block"]
+    row["seeds"] = len(by_kind["cube"])
+    return row
+
+
+def mark_fronts(rows):
+    """Set row['front'] to the measures for which no other row is at least as good and as fast
+    (and better or faster)."""
+    for row in rows:
+        row["front"] = []
+    for name, kind, _, error in MEASURES:
+        points = np.array([(row[f"t_{kind}"], error(row[name])) for row in rows])
+        for i, row in enumerate(rows):
+            dominated = np.any(np.all(points <= points[i], axis=1) & np.any(points < points[i], axis=1))
+            if not dominated:
+                row["front"].append(name)
+
+
+COLUMNS = [("variant", "{:>9}"), ("cutoff", "{:6.3f}"), ("radius", "{:4.1f}"), ("solver", "{:>6}"),
+           ("fmax", "{:6.0e}"), ("nu", "{:5.2f}"), ("Dt_e22", "{:9.2e}"), ("Dr_s22", "{:8.4f}"),
+           ("Dt_s22", "{:7.4f}"), ("bulk_ratio", "{:7.4f}"), ("fmax_cube", "{:8.1e}"), ("E_ratio", "{:7.4f}"),
+           ("nu_err", "{:7.4f}"), ("fmax_block", "{:8.1e}"), ("t_cube", "{:6.2f}"), ("t_block", "{:7.2f}"),
+           ("t_total", "{:7.2f}")]
+
+
+def format_table(rows, markdown=False):
+    """The rows as a text (or markdown) table; '*' marks a row on at least one Pareto front,
+    the last column names those fronts.  Values are means over the seeds."""
+    head = [name for name, _ in COLUMNS] + ["front"]
+    lines = []
+    if markdown:
+        lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    else:
+        lines.append("  ".join(f"{h:>9}" for h in head))
+    for row in rows:
+        cells = [fmt.format(row[name]).strip() if markdown else fmt.format(row[name]) for name, fmt in COLUMNS]
+        front = ",".join(row["front"])
+        if markdown:
+            lines.append("| " + " | ".join(cells + [front]) + " |")
+        else:
+            lines.append(("*" if front else " ") + " ".join(cells) + "  " + front)
+    return "\n".join(lines)
+
+
+def cheapest(rows, measure, bound, **knobs):
+    """The fastest row with ``measure`` <= ``bound`` among rows matching ``knobs`` (None if none)."""
+    kind = next(k for n, k, _, _ in MEASURES if n == measure)
+    error = next(e for n, _, _, e in MEASURES if n == measure)
+    fits = [r for r in rows if all(r[k] == v for k, v in knobs.items()) and error(r[measure]) <= bound]
+    return min(fits, key=lambda r: r[f"t_{kind}"]) if fits else None
+
+
+def write_csv(rows, path, overwrite=False):
+    from ..files import write_atomically
+
+    names = list(rows[0])
+
+    def write(handle):
+        writer = csv.DictWriter(handle, names)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow(dict(row, front=" ".join(row["front"])))
+
+    write_atomically(path, write, overwrite=overwrite)
+
+
+def plot_pareto(rows, path, overwrite=False):
+    """Each measure's error against its scene's time, log axes, the front drawn, one panel each."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..files import write_atomically
+
+    fig, axes = plt.subplots(3, 3, figsize=(13, 11))
+    for ax, (name, kind, _, error) in zip(axes.flat, MEASURES):
+        for variant in dict.fromkeys(r["variant"] for r in rows):
+            mine = [r for r in rows if r["variant"] == variant]
+            ax.scatter([r[f"t_{kind}"] for r in mine], [max(error(r[name]), 1e-16) for r in mine], s=10,
+                       label=variant, alpha=0.7)
+        front = sorted((r for r in rows if name in r["front"]), key=lambda r: r[f"t_{kind}"])
+        ax.step([r[f"t_{kind}"] for r in front], [max(error(r[name]), 1e-16) for r in front], "k-", where="post",
+                lw=1)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(f"{kind} scene time (s)")
+        ax.set_ylabel(name if error is abs else f"|{name} - 1|")
+    axes.flat[0].legend(fontsize=8)
+    fig.tight_layout()
+    write_atomically(path, lambda handle: fig.savefig(handle, dpi=110, format="png"), overwrite=overwrite,
+                     binary=True)
+    plt.close(fig)
