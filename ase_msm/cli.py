@@ -3,7 +3,7 @@ import argparse
 import sys
 
 from .scenes import paper
-from .scenes.cli import add_commands as add_scene_commands
+from .scenes.cli import add_commands as add_scene_commands, one_blas_thread
 
 
 def _demo(args):
@@ -52,7 +52,8 @@ def main(argv=None):
     young.set_defaults(run=_young)
     add_scene_commands(sub)
     args = parser.parse_args(argv)
-    return args.run(args)
+    with one_blas_thread():  # BLAS threads spinning on shared cores stall the numba work
+        return args.run(args)
 
 
 if __name__ == "__main__":

@@ -212,3 +212,15 @@ def test_demo_refuses_to_overwrite(tmp_path, monkeypatch):
     with pytest.raises(SystemExit, match="cube.traj exists"):
         main(["demo"])
     assert (tmp_path / "cube.traj").read_bytes() == b"keep me"
+
+
+def test_spring_forces_writes_figure3_files(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    scene = small(outputs=["spring_forces"], material=dict(nu=0.0), load=dict(kind="uniaxial", strain=-0.05))
+    metrics = run_scene(scene)["metrics"]["spring_forces"]
+    mid = read("small_springs.xyz")
+    assert len(mid) == metrics["springs"] and os.path.getsize("small_springs.png") > 10_000
+    assert np.allclose(mid.arrays["total"], mid.arrays["direct"] + mid.arrays["dispersive"])
+    assert metrics["max_abs_dispersive"] > 0  # nu = 0: D = -3/8, a dispersive part
+    zero = run_scene(scene_from_dict({**scene.to_dict(), "material": dict(nu=0.25)}), overwrite=True)
+    assert zero["metrics"]["spring_forces"]["max_abs_dispersive"] == 0.0  # D = 0: no dispersive part

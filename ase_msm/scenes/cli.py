@@ -67,11 +67,10 @@ def run_command(args):
         return 0
     log = None if args.quiet else sys.stdout
     try:
-        with one_blas_thread():
-            if scene.sweep:
-                results = run_sweep(raw, scene, args.scene, log, args.overwrite)
-            else:
-                results = [({}, run_scene(scene, log, overwrite=args.overwrite))]
+        if scene.sweep:
+            results = run_sweep(raw, scene, args.scene, log, args.overwrite)
+        else:
+            results = [({}, run_scene(scene, log, overwrite=args.overwrite))]
     except FileExistsError as error:
         parser.error(str(error))
     for point, report in results:
@@ -116,8 +115,7 @@ def pareto_command(args):
     parser = args.subparser
     _refuse_existing(parser, args.csv, args.overwrite, "--csv")
     _refuse_existing(parser, args.plot, args.overwrite, "--plot")
-    with one_blas_thread():
-        rows = pareto_rows(quick=args.quick, logfile=None if args.quiet else sys.stdout)
+    rows = pareto_rows(quick=args.quick, logfile=None if args.quiet else sys.stdout)
     print(format_table(rows))
     if args.csv:
         write_csv(rows, args.csv, args.overwrite)
