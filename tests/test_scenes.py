@@ -214,13 +214,23 @@ def test_demo_refuses_to_overwrite(tmp_path, monkeypatch):
     assert (tmp_path / "cube.traj").read_bytes() == b"keep me"
 
 
-def test_spring_forces_writes_figure3_files(tmp_path, monkeypatch):
+def test_spring_forces_sweep_writes_figure3_files(tmp_path, monkeypatch):
+    """Each point: a slab PNG and spring midpoints (total = direct + dispersive; none at D = 0);
+    the sweep: all points in one figure, refused when it exists."""
     monkeypatch.chdir(tmp_path)
-    scene = small(outputs=["spring_forces"], material=dict(nu=0.0), load=dict(kind="uniaxial", strain=-0.05))
-    metrics = run_scene(scene)["metrics"]["spring_forces"]
-    mid = read("small_springs.xyz")
-    assert len(mid) == metrics["springs"] and os.path.getsize("small_springs.png") > 10_000
+    from ase_msm.scenes import run_sweep
+
+    raw = {"network": dict(box=[4.0, 4.0, 4.0], seed=5), "files": dict(prefix="small"), "outputs": ["spring_forces"],
+           "load": dict(kind="uniaxial", strain=-0.05),
+           "sweep": {"material.nu": [0.0, 0.25]}}
+    results = run_sweep(raw, scene_from_dict(raw))
+    assert sorted(glob.glob("*.png")) == ["small_0.0_springs.png", "small_0.25_springs.png", "small_springs_sweep.png"]
+    assert all(os.path.getsize(p) > 10_000 for p in glob.glob("*.png"))
+    mid = read("small_0.0_springs.xyz")
+    metrics = [r["metrics"]["spring_forces"] for _, r in results]
+    assert len(mid) == metrics[0]["springs"]
     assert np.allclose(mid.arrays["total"], mid.arrays["direct"] + mid.arrays["dispersive"])
-    assert metrics["max_abs_dispersive"] > 0  # nu = 0: D = -3/8, a dispersive part
-    zero = run_scene(scene_from_dict({**scene.to_dict(), "material": dict(nu=0.25)}), overwrite=True)
-    assert zero["metrics"]["spring_forces"]["max_abs_dispersive"] == 0.0  # D = 0: no dispersive part
+    assert metrics[0]["max_abs_dispersive"] > 0 and metrics[1]["max_abs_dispersive"] == 0.0  # D = -3/8, D = 0
+    assert all("atoms" not in r for _, r in results)
+    with pytest.raises(FileExistsError, match="small_springs_sweep.png exists"):
+        run_sweep(raw, scene_from_dict(raw))

@@ -78,7 +78,8 @@ def run_command(args):
     if args.json:
         from ..files import write_atomically
 
-        data = results[0][1] if not scene.sweep else [dict(point=p, **r) for p, r in results]
+        plain = [{k: v for k, v in r.items() if k != "atoms"} for _, r in results]
+        data = plain[0] if not scene.sweep else [dict(point=p, **r) for (p, _), r in zip(results, plain)]
         write_atomically(args.json, lambda handle: json.dump(data, handle, indent=1, default=float),
                          overwrite=args.overwrite)
         print(f"wrote {args.json}")

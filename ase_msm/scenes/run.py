@@ -205,6 +205,7 @@ def _mechanics(run, scene, network, springs, material, paths, overwrite, net_key
     if "spring_forces" in outputs:
         metrics["spring_forces"] = run.effect("spring_forces", lambda: scene_files.spring_forces(
             atoms, scene.files.slab, paths["spring_forces"], overwrite))
+        run.report["atoms"] = atoms  # a sweep draws all its points into one Figure 3 (not in the JSON)
     if "trajectory" in outputs:
         metrics["trajectory"] = run.effect("trajectory", lambda: scene_files.write_trajectory(
             paths["trajectory"], scaled_frame, scene_files.frame(atoms, "stress" in scaled_frame.calc.results),

@@ -1,4 +1,6 @@
 """A sweep: the scene's grid of overrides, run point by point with shared effects."""
+from .. import springview
+from ..files import check_fresh
 from ..solve import ConvergenceError
 from .run import run_scene
 from .spec import sweep_points
@@ -7,10 +9,16 @@ from .spec import sweep_points
 def run_sweep(raw, scene, source="<scene>", logfile=None, overwrite=False, cache=None):
     """[(point, report)] over the sweep grid; networks, tables, tunings and relaxations that
     several points share are computed once (the later reports list them under ``cached``).
-    A point whose relaxation fails gives a report with ``failed`` (the solver's message)."""
+    A point whose relaxation fails gives a report with ``failed`` (the solver's message).
+    With ``spring_forces`` the points' slabs are also drawn together, one row each
+    (Figure 3: ``<prefix>_springs_sweep.png``)."""
     cache = {} if cache is None else cache
+    points = sweep_points(raw, scene, source)
+    together = scene.files.prefix + "_springs_sweep.png"
+    if "spring_forces" in scene.outputs and len(points) > 1:
+        check_fresh(together, overwrite)  # before any work
     results = []
-    for point, sub in sweep_points(raw, scene, source):
+    for point, sub in points:
         if len(scene.sweep):
             sub.name = f"{scene.name}[" + ", ".join(f"{k}={v}" for k, v in point.items()) + "]"
             sub.files.prefix = scene.files.prefix + "".join(f"_{v}" for v in point.values()).replace(" ", "")
@@ -19,4 +27,12 @@ def run_sweep(raw, scene, source="<scene>", logfile=None, overwrite=False, cache
         except ConvergenceError as error:
             report = dict(scene=sub.name, failed=str(error), effects=[], times={}, metrics={})
         results.append((point, report))
+    drawn = [(point, r.pop("atoms")) for point, r in results if "atoms" in r]
+    if len(drawn) > 1:
+        path = together
+        labels = [", ".join(f"{k.split('.')[-1]} = {v}" for k, v in point.items()) for point, _ in drawn]
+        springview.plot_force_parts([atoms for _, atoms in drawn], path, slab=scene.files.slab, labels=labels,
+                                    overwrite=overwrite)
+        for _, r in results:
+            r["files"]["spring_forces_sweep"] = path
     return results
