@@ -1,10 +1,12 @@
 """The Pareto view: fronts, the row contract, CSV and plot."""
 import csv
+import io
 
 import pytest
 
 from ase_msm.cli import main
-from ase_msm.scenes.pareto import MEASURES, cheapest, format_table, mark_fronts, pareto_rows, plot_pareto, write_csv
+from ase_msm.scenes.pareto import (MEASURES, cheapest, format_table, mark_fronts, pareto_rows, plot_pareto,
+                                   rows_from_samples, write_csv)
 
 
 def _rows(points):
@@ -30,7 +32,14 @@ def test_front_keeps_exactly_the_undominated_rows():
 def tiny_rows():
     grid = dict(seeds=(1, 2), variants=("k const", "kL-tune"), cutoffs=(0.885,), radii=(1.0, 1.5),
                 solvers=(("newton", 1e-8),), nus=(0.25,), cube_box=[6.0, 6.0, 6.0], block_box=[10.0, 4.0, 4.0])
-    return pareto_rows(grid=grid)
+    samples = io.StringIO()
+    rows = pareto_rows(grid=grid, samples_file=samples)
+    lines = samples.getvalue().splitlines()
+    assert len(lines) == 2 * 2 * 2 + 2 * 2  # seeds x variants x (2 radii on the cube + 1 block)
+    assert rows_from_samples(lines) == rows
+    partial = rows_from_samples(lines[:-1])  # the last block sample missing: its two radii have one seed
+    assert len(partial) == 4 and sum(r["seeds"] == 1 for r in partial) == 2
+    return rows
 
 
 def test_rows_hold_means_spreads_and_stage_times(tiny_rows, tmp_path):

@@ -1,4 +1,5 @@
 """``ase-msm run SCENE.toml`` and ``ase-msm pareto``: argparse wiring and the printed report."""
+import contextlib
 import json
 import os
 import sys
@@ -22,6 +23,9 @@ def add_commands(sub):
     pareto.add_argument("--quick", action="store_true", help="a small grid (about a minute)")
     pareto.add_argument("--csv", metavar="FILE", help="write the rows as CSV")
     pareto.add_argument("--plot", metavar="FILE", help="plot each measure against time, fronts drawn (PNG)")
+    pareto.add_argument("--seeds", type=int, nargs="+", help="the seeds (default: 1 2; --quick: 1)")
+    pareto.add_argument("--samples", metavar="FILE", help="append one JSON line per scene run as it finishes")
+    pareto.add_argument("--from-samples", metavar="FILE", help="build the table from a samples file; run nothing")
     pareto.add_argument("--quiet", action="store_true", help="no progress lines")
     pareto.add_argument("--overwrite", action="store_true", help="replace existing --csv / --plot files")
     pareto.set_defaults(run=pareto_command, subparser=pareto)
@@ -32,8 +36,6 @@ def one_blas_thread():
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:  # pragma: no cover
-        import contextlib
-
         return contextlib.nullcontext()
     return threadpool_limits(1, user_api="blas")
 
@@ -111,12 +113,24 @@ def format_report(report, point=None):
 
 
 def pareto_command(args):
-    from .pareto import format_table, pareto_rows, plot_pareto, write_csv
+    from .pareto import format_table, pareto_rows, plot_pareto, rows_from_samples, write_csv
 
     parser = args.subparser
     _refuse_existing(parser, args.csv, args.overwrite, "--csv")
     _refuse_existing(parser, args.plot, args.overwrite, "--plot")
-    rows = pareto_rows(quick=args.quick, logfile=None if args.quiet else sys.stdout)
+    if args.from_samples:
+        try:
+            with open(args.from_samples) as handle:
+                rows = rows_from_samples(handle.read().splitlines())
+        except (OSError, ValueError, KeyError) as error:
+            parser.error(f"--from-samples {args.from_samples}: not a readable samples file ({error})")
+        if not rows:
+            parser.error(f"--from-samples {args.from_samples}: no setting has both a cube and a block sample")
+    else:
+        _refuse_existing(parser, args.samples, False, "--samples")
+        with open(args.samples, "x") if args.samples else contextlib.nullcontext() as samples:
+            rows = pareto_rows(quick=args.quick, logfile=None if args.quiet else sys.stdout, samples_file=samples,
+                               grid=dict(seeds=tuple(args.seeds)) if args.seeds else None)
     print(format_table(rows))
     if args.csv:
         write_csv(rows, args.csv, args.overwrite)

@@ -8,18 +8,20 @@ uses it, even when a sweep's cache shared it between rows (``report['cached']``)
 """
 import csv
 import itertools
+import json
 import time
 
 import numpy as np
 
+from ..solve import ConvergenceError
 from .run import run_scene
 from .spec import VARIANTS, scene_from_dict
 
 BOXES = dict(cube_box=[10.0, 10.0, 10.0], block_box=[35.0, 7.5, 7.5])
 FULL = dict(seeds=(1, 2), variants=VARIANTS, cutoffs=(0.80, 0.885, 0.97), radii=(1.0, 1.5, 2.5),
-            solvers=(("newton", 1e-8), ("newton", 1e-4), ("fire", 1e-4)), nus=(0.45, 0.25, -0.9))
+            solvers=(("newton", 1e-8), ("newton", 1e-4), ("fire", 1e-3)), nus=(0.45, 0.25, -0.9))
 QUICK = dict(seeds=(1,), variants=VARIANTS, cutoffs=(0.885,), radii=(1.0, 1.5),
-             solvers=(("newton", 1e-8), ("fire", 1e-4)), nus=(0.25,))
+             solvers=(("newton", 1e-8), ("fire", 1e-3)), nus=(0.25,))
 KNOBS = ("variant", "cutoff", "radius", "solver", "fmax", "nu")
 # (column, scene, metric path or callable, error used for the front: value -> >= 0)
 MEASURES = [("Dt_e22", "cube", ("strain_line", "Delta_t_relaxed"), abs),
@@ -43,7 +45,7 @@ def _scene(kind, box, seed, variant, cutoff, radius, solver, fmax, nu):
         network=dict(box=list(box), min_dist=0.46, cutoff=cutoff, seed=seed),
         material=dict(K=100.0, nu=nu), stiffness=dict(variant=variant), hardy=dict(radius=radius),
         load=dict(kind="expand", strain=0.01) if cube else dict(kind="uniaxial", strain=-0.01),
-        solver=dict(name=solver, fmax=fmax, max_steps=1000 if solver == "newton" else 2000)))
+        solver=dict(name=solver, fmax=fmax, max_steps=1000)))
 
 
 def _stage_times(report):
@@ -62,12 +64,14 @@ def _value(report, where):
     return where(report) if callable(where) else report["metrics"][where[0]][where[1]]
 
 
-def pareto_rows(quick=False, logfile=None, grid=None):
+def pareto_rows(quick=False, logfile=None, grid=None, samples_file=None):
     """The grid's rows (``grid`` overrides keys of FULL / QUICK / BOXES): knobs, then
-    ``<measure>``/``<measure>_sd`` and ``t_<stage>``/``_sd`` (mean and spread over seeds), ``t_cube``, ``t_block``, ``t_total`` and ``front`` (the
-    measures for which the row is Pareto-optimal against its scene's time)."""
+    ``<measure>``/``<measure>_sd`` and ``t_<kind>_<stage>`` (mean and spread over seeds),
+    ``t_cube``, ``t_block``, ``t_total`` and ``front`` (the measures for which the row is
+    Pareto-optimal against its scene's time).  ``samples_file``: an open text file that gets
+    one JSON line per scene run as it finishes (``rows_from_samples`` reads them back)."""
     grid = {**BOXES, **(QUICK if quick else FULL), **(grid or {})}
-    samples = {}
+    samples = []
     t0 = time.perf_counter()
     groups = list(itertools.product(grid["seeds"], grid["cutoffs"], grid["nus"]))
     for i, (seed, cutoff, nu) in enumerate(groups):
@@ -76,25 +80,53 @@ def pareto_rows(quick=False, logfile=None, grid=None):
             for variant, (solver, fmax), radius in itertools.product(grid["variants"], grid["solvers"],
                                                                      grid["radii"] if kind == "cube" else [None]):
                 scene = _scene(kind, grid[f"{kind}_box"], seed, variant, cutoff, radius or 1.5, solver, fmax, nu)
-                report = run_scene(scene, cache=cache)
-                for r in (grid["radii"] if radius is None else [radius]):
-                    samples.setdefault((variant, cutoff, r, solver, fmax, nu), {}).setdefault(kind, []).append(report)
+                try:
+                    report = run_scene(scene, cache=cache)
+                except ConvergenceError as error:  # the setting gets no row; the run goes on
+                    if logfile is not None:
+                        logfile.write(f"pareto: {scene.name}: failed: {error}\n")
+                    continue
+                sample = _sample(report, kind, seed, [variant, cutoff, radius, solver, fmax, nu])
+                samples.append(sample)
+                if samples_file is not None:
+                    samples_file.write(json.dumps(sample) + "\n")
+                    samples_file.flush()
         if logfile is not None:
             logfile.write(f"pareto: {time.strftime('%H:%M:%S')} group {i + 1}/{len(groups)} (seed {seed}, cutoff "
                           f"{cutoff}, nu {nu}) done, {time.perf_counter() - t0:.1f} s\n")
             logfile.flush()
-    rows = [_row(knobs, by_kind) for knobs, by_kind in samples.items()]
+    return rows_from_samples(samples, grid["radii"])
+
+
+def _sample(report, kind, seed, knobs):
+    """One scene run, reduced to its knobs, measures and stage times."""
+    values = {name: float(_value(report, where)) for name, k, where, _ in MEASURES if k == kind}
+    return dict(kind=kind, seed=seed, knobs=knobs, values=values, stages=_stage_times(report))
+
+
+def rows_from_samples(samples, radii=None):
+    """Rows from samples (dicts or JSON lines): a block sample (no radius) serves every radius;
+    settings without both a cube and a block sample (an unfinished run) are left out."""
+    samples = [json.loads(s) if isinstance(s, str) else s for s in samples]
+    radii = radii or sorted({s["knobs"][2] for s in samples if s["kind"] == "cube"})
+    by_knobs = {}
+    for s in samples:
+        for r in ([s["knobs"][2]] if s["kind"] == "cube" else radii):
+            key = tuple(s["knobs"][:2] + [r] + s["knobs"][3:])
+            by_knobs.setdefault(key, {}).setdefault(s["kind"], {})[s["seed"]] = s
+    rows = [_row(knobs, by_kind) for knobs, by_kind in by_knobs.items() if len(by_kind) == 2]
     mark_fronts(rows)
     return rows
 
 
 def _row(knobs, by_kind):
     row = dict(zip(KNOBS, knobs))
-    for name, kind, where, _ in MEASURES:
-        values = np.array([_value(r, where) for r in by_kind[kind]])
+    seeds = sorted(set(by_kind["cube"]) & set(by_kind["block"]))
+    for name, kind, _, _ in MEASURES:
+        values = np.array([by_kind[kind][seed]["values"][name] for seed in seeds])
         row[name], row[f"{name}_sd"] = float(values.mean()), float(values.std())
     for kind in ("cube", "block"):
-        stages = [_stage_times(r) for r in by_kind[kind]]
+        stages = [by_kind[kind][seed]["stages"] for seed in seeds]
         totals = np.array([sum(s.values()) for s in stages])
         for stage in STAGES:
             values = np.array([s[stage] for s in stages])
@@ -102,7 +134,7 @@ def _row(knobs, by_kind):
                 row[f"t_{kind}_{stage}"] = float(values.mean())
         row[f"t_{kind}"], row[f"t_{kind}_sd"] = float(totals.mean()), float(totals.std())
     row["t_total"] = row["t_cube"] + row["t_block"]
-    row["seeds"] = len(by_kind["cube"])
+    row["seeds"] = len(seeds)
     return row
 
 

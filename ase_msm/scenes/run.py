@@ -178,8 +178,8 @@ def _mechanics(run, scene, network, springs, material, paths, overwrite, net_key
     run.report["relaxation"], atoms.positions = result[0], result[1]
     if "hardy_nodes" in outputs:
         radius = scene.hardy.radius * float(np.mean(springs.rest_length_p))
-        nodes = run.effect("bonds nodes", lambda: node_probes(network, radius), key=_key(net_key, "nodes", scene.hardy.radius),
-                           count="bond_matrix")
+        nodes = run.effect("bonds nodes", lambda: node_probes(network, radius),
+                           key=_key(net_key, "nodes", scene.hardy.radius), count="bond_matrix")
     if "bulk_stress" in outputs:
         relaxed = run.effect("bulk_stress", lambda: measures.bulk_stress(atoms, network, load.strain))
         metrics["bulk_stress"] = dict(scaled=scaled["bulk"].tolist(), relaxed=relaxed.tolist(),
@@ -188,10 +188,11 @@ def _mechanics(run, scene, network, springs, material, paths, overwrite, net_key
                                       ratio=float(np.mean(relaxed[:3]) / theory) if theory else None)
     if "hardy_line" in outputs:
         sigma = run.effect("line stress", lambda: probes.stress(atoms)[:, c])
-        metrics["hardy_line"] = _profile(probes, scaled["sigma"], sigma, theory, "sigma")
+        metrics["hardy_line"] = _profile(probes, scaled["sigma"], sigma, theory, scene.hardy.axis)
     if "strain_line" in outputs:
         eps = run.effect("line strain", lambda: probes.strain(atoms.positions)[:, c])
-        metrics["strain_line"] = _profile(probes, scaled["eps"], eps, load.strain if theory else None, "eps")
+        metrics["strain_line"] = _profile(probes, scaled["eps"], eps, load.strain if theory else None,
+                                           scene.hardy.axis)
     if "hardy_nodes" in outputs:
         metrics["hardy_nodes"] = run.effect("node stress", lambda: scene_files.node_stress(
             nodes, atoms, scaled_positions, c, paths.get("hardy_nodes"), overwrite))
@@ -213,15 +214,17 @@ def _mechanics(run, scene, network, springs, material, paths, overwrite, net_key
     run.report["files"] = dict(paths)
 
 
-def _profile(probes, scaled, relaxed, theory, symbol):
-    """Eqs 17-19 on a line profile: Delta about the mean, Delta_t about theory, Delta_r."""
-    out = dict(x=probes.points_m3[:, 0].tolist(), radius=probes.radius, springs_touched=int(probes.touched_p.size),
+def _profile(probes, scaled, relaxed, theory, axis):
+    """Eqs 17-19 on a line profile: Delta about the mean, Delta_t about theory, Delta_r;
+    ``x``: the probes' coordinate along the line's ``axis``."""
+    out = dict(x=probes.points_m3[:, axis].tolist(), radius=probes.radius, springs_touched=int(probes.touched_p.size),
                scaled=scaled.tolist(), relaxed=relaxed.tolist(), theory=theory,
                mean_scaled=float(scaled.mean()), mean_relaxed=float(relaxed.mean()),
                Delta_scaled=measures.deviation(scaled), Delta_relaxed=measures.deviation(relaxed),
                Delta_r=measures.deviation(relaxed - scaled, 0.0))
     if theory is not None:
-        out.update(Delta_t_scaled=measures.deviation(scaled, theory), Delta_t_relaxed=measures.deviation(relaxed, theory))
+        out.update(Delta_t_scaled=measures.deviation(scaled, theory),
+                   Delta_t_relaxed=measures.deviation(relaxed, theory))
     return out
 
 
