@@ -11,8 +11,15 @@ Run: OPENBLAS_NUM_THREADS=1 python benchmarks/bench_scenes.py
 """
 import os
 
-from ase_msm.scenes import run_scene
+import numpy as np
+
+from ase_msm import Material, MSMCalculator, random_network
+from ase_msm.forces import spring_virials
+from ase_msm.hardy import HardyProbes, default_radius
+from ase_msm.loads import expand
+from ase_msm.scenes import line_points, run_scene
 from ase_msm.scenes.paper import cube
+from bench_hardy import best_s
 from bench_kernel import machine
 
 REPEAT = 7
@@ -44,8 +51,30 @@ def main():
     print("Hardy effects in the full scene (best s): " + ", ".join(f"{e} {t:.3f}" for e, t in effect.items()))
     print(f"dropping hardy_line:        saves {rest['full'] - rest['no hardy_line']:.3f} s (without build), "
           f"{best['full'] - best['no hardy_line']:.3f} s (total); its effects take {hardy_line:.3f} s")
+    touched_vs_all()
     print(f"dropping both line outputs: saves {rest['full'] - rest['no line outputs']:.3f} s (without build), "
           f"{best['full'] - best['no line outputs']:.3f} s (total); their effects take {line:.3f} s")
+
+
+def touched_vs_all():
+    """The line's Hardy stress over the touched springs against the same sum over all springs."""
+    network, material = random_network(seed=1), Material(K=100.0, nu=0.25)
+    atoms = network.atoms
+    atoms.calc = MSMCalculator(network.with_stiffness(material, "k"), material=material)
+    expand(atoms, 0.01)
+    radius = default_radius(network.springs.rest_length_p)
+    probes = HardyProbes(line_points(network, radius), network.positions, network.springs.pairs_p2, radius)
+    atoms.calc.spring_tensions(atoms)  # the kernel once, outside both timings
+
+    def all_springs():
+        S_p, L_p = atoms.calc.spring_tensions(atoms)
+        virial_m6 = probes.bonds @ spring_virials(atoms.positions, atoms.calc.arrays, S_p, L_p)
+        return virial_m6 / (probes.volume * np.linalg.det(probes.deformation_gradient(atoms.positions)))[:, None]
+
+    touched, fast = best_s(lambda: probes.stress(atoms), 7)
+    full, slow = best_s(all_springs, 7)
+    print(f"line stress, 61 probes: {touched * 1e3:.1f} ms over the {probes.touched_p.size} touched springs, "
+          f"{full * 1e3:.1f} ms over all {len(network.springs)} (same values to {np.abs(fast - slow).max():.1e})")
 
 
 if __name__ == "__main__":
