@@ -109,7 +109,7 @@ def slab_springs(atoms, axis=2, slab=None):
     return select_p
 
 
-def _draw(rows, path, axis, slab, titles, label, vmax, overwrite, cmap="coolwarm"):
+def _draw(rows, path, axis, slab, titles, label, vmax, overwrite, cmap="coolwarm", dpi=110):
     """Panels of slab springs, one colour scale and colourbar per row.
 
     ``rows``: a list of (atoms, [values_p per column], row label).  A row's scale is
@@ -157,7 +157,7 @@ def _draw(rows, path, axis, slab, titles, label, vmax, overwrite, cmap="coolwarm
         bar = fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=axes[r, :], shrink=0.9, extend="both")
         bar.set_label(label)
     try:
-        return write_atomically(path, lambda handle: fig.savefig(handle, format=_format(path), dpi=150),
+        return write_atomically(path, lambda handle: fig.savefig(handle, format=_format(path), dpi=dpi),
                                 overwrite=overwrite, binary=True)
     finally:
         plt.close(fig)
@@ -171,24 +171,25 @@ def _format(path):
 
 
 def plot_spring_slab(atoms, values_p, path, axis=2, slab=None, title="", label="value", vmax=None,
-                     cmap="coolwarm", overwrite=False):
+                     cmap="coolwarm", dpi=110, overwrite=False):
     """Draw the springs of a slab (see ``slab_springs``) coloured by ``values_p`` (P,) to ``path``.
 
     The springs are line segments in the current positions, projected on the two axes
     other than ``axis``; the colour scale is symmetric about 0 (``vmax``: its end, default
-    the largest |value| drawn).  Written atomically; an existing file raises
+    the 99th percentile of |value| drawn; beyond it the colours saturate).  Written atomically; an existing file raises
     FileExistsError unless ``overwrite``.
     """
     _format(path)
-    return _draw([(atoms, [values_p], "")], path, axis, slab, [title], label, vmax, overwrite, cmap)
+    return _draw([(atoms, [values_p], "")], path, axis, slab, [title], label, vmax, overwrite, cmap, dpi)
 
 
-def plot_force_parts(atoms, path, axis=2, slab=None, labels=None, vmax=None, overwrite=False):
+def plot_force_parts(atoms, path, axis=2, slab=None, labels=None, vmax=None, dpi=110, overwrite=False):
     """Figure 3: total, direct and dispersive spring force of a slab, side by side.
 
     ``atoms``: one Atoms (one row) or a list of them (one row each, with ``labels``,
-    e.g. the paper's nu = 0.49, 0.25, 0, -0.99).  One symmetric colour scale for all
-    panels: red expansive (the spring pushes), blue compressive (it pulls), in eV/Å.
+    e.g. the paper's nu = 0.49, 0.25, 0, -0.99).  The three panels of a row share one
+    symmetric colour scale and colourbar (eV/Å): red expansive (the spring pushes), blue
+    compressive (it pulls).
     """
     _format(path)
     images = [atoms] if isinstance(atoms, Atoms) else list(atoms)
@@ -200,7 +201,7 @@ def plot_force_parts(atoms, path, axis=2, slab=None, labels=None, vmax=None, ove
         parts = spring_force_parts(image)
         rows.append((image, [parts[name] for name in PARTS], row_label))
     label = "spring force (eV/Å)\nred: expansive (pushes)\nblue: compressive (pulls)"
-    return _draw(rows, path, axis, slab, [TITLES[name] for name in PARTS], label, vmax, overwrite)
+    return _draw(rows, path, axis, slab, [TITLES[name] for name in PARTS], label, vmax, overwrite, dpi=dpi)
 
 
 def scalar_arrays(name_values, count):
@@ -220,18 +221,26 @@ def _write_extxyz(path, frame, overwrite):
     return write_atomically(path, lambda handle: write(handle, frame, format="extxyz"), overwrite=overwrite)
 
 
-def write_spring_midpoints(path, atoms, parts, overwrite=False):
+def write_spring_midpoints(path, atoms, parts, select_p=None, overwrite=False):
     """An extxyz with one "X" at each spring's midpoint and the (P,) arrays of ``parts``.
 
     ``parts`` as from ``spring_force_parts`` or ``spring_values`` (keys lose their "_p");
     the nodes each spring joins travel as the integer arrays node_a and node_b.
+    ``select_p`` (a bool mask or indices, e.g. ``slab_springs(atoms)``) writes only
+    those springs, which keeps ase gui's view of a large network readable.
     """
     calc = msm_calculator(atoms)
     x = finite_points(atoms.positions)
-    a_p, b_p = calc.arrays.a_p, calc.arrays.b_p
+    arrays = scalar_arrays(parts, len(calc.springs))
+    index_p = np.arange(len(calc.springs))
+    if select_p is not None:
+        index_p = index_p[np.asarray(select_p)]
+        if not index_p.size:
+            raise ValueError("select_p selects no spring")
+    a_p, b_p = calc.arrays.a_p[index_p], calc.arrays.b_p[index_p]
     frame = Atoms(symbols=["X"] * len(a_p), positions=0.5 * (x[a_p] + x[b_p]), cell=atoms.cell, pbc=atoms.pbc)
-    for name, values in scalar_arrays(parts, len(a_p)).items():
-        frame.set_array(name, values)
+    for name, values in arrays.items():
+        frame.set_array(name, values[index_p])
     frame.set_array("node_a", a_p.astype(np.int64))
     frame.set_array("node_b", b_p.astype(np.int64))
     return _write_extxyz(path, frame, overwrite)
