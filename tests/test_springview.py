@@ -141,6 +141,14 @@ def test_spring_midpoints_extxyz(small_random, tmp_path):
     assert {"total", "direct", "dispersive", "strain", "stiffness"} <= set(colourable(back))
     with pytest.raises(FileExistsError):
         sv.write_spring_midpoints(path, atoms, values)
+    slab_p = sv.slab_springs(atoms, axis=1, slab=0.5)
+    sv.write_spring_midpoints(tmp_path / "slab.xyz", atoms, values, select_p=slab_p)
+    part = read(tmp_path / "slab.xyz")
+    assert len(part) == slab_p.sum() < len(back)
+    np.testing.assert_array_equal(part.get_array("node_a"), calc.arrays.a_p[slab_p])
+    np.testing.assert_allclose(part.get_array("total"), values["total_p"][slab_p], rtol=0, atol=1e-8)  # ase: %.8f
+    with pytest.raises(ValueError, match="no spring"):
+        sv.write_spring_midpoints(tmp_path / "none.xyz", atoms, values, select_p=np.zeros(len(back), bool))
 
 
 def test_node_extxyz_fields_colour_in_ase_gui(small_random, tmp_path):
