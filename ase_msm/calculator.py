@@ -7,11 +7,11 @@ optimizer that line-searches on it can stall.  Use FIRE, an LBFGS/BFGS without l
 search, or ``ase_msm.solve.MSMNewton``.
 """
 import numpy as np
-from ase.calculators.calculator import Calculator, all_changes
+from ase.calculators.calculator import Calculator, PropertyNotImplementedError, all_changes
 
-from .checks import finite_points
-from .forces import SpringArrays, compiled_kernel, energy, spring_virials
+from .forces import KernelPass, SpringArrays, spring_virials
 from .jacobian import Linearisation
+from .state import snapshot, system_changes
 
 
 class SpringCollapseError(ValueError):
@@ -29,11 +29,13 @@ class MSMCalculator(Calculator):
     Properties: energy (= free_energy), forces, stress (virial over the volume, ASE
     sign: tension positive, Voigt xx yy zz yz xz xy) and stresses (each spring's
     virial split half to each node, over the same volume, so they sum to stress).
-    Stress work is done only when stress or stresses is asked for.
+    One compiled pass gives energy, forces and stress together (stress whenever a volume
+    is defined); stresses run a per-node variant, on request only.
     """
 
     implemented_properties = ["energy", "free_energy", "forces", "stress", "stresses"]
     nolabel = True
+    _pass = None  # the last KernelPass, valid for self.atoms
 
     def __init__(self, springs, material=None, D=None, volume=None, min_length_ratio=1e-6, **kwargs):
         super().__init__(**kwargs)
@@ -58,12 +60,6 @@ class MSMCalculator(Calculator):
     def D(self):
         return self.arrays.D
 
-    def _positions(self, atoms):
-        positions = finite_points(atoms.positions)
-        if len(positions) != self.springs.n_nodes:
-            raise ValueError(f"atoms has {len(positions)} nodes but the spring table is for {self.springs.n_nodes}")
-        return positions
-
     def _volume(self, atoms):
         if self.volume is not None:
             return float(self.volume)
@@ -72,38 +68,71 @@ class MSMCalculator(Calculator):
             raise ValueError("stress needs a volume: the atoms' cell is degenerate; set the cell or pass volume=")
         return volume
 
+    def check_state(self, atoms, tol=1e-15):
+        """ASE's check (``ase_msm.state.system_changes``: the same answer, without temporaries)."""
+        return system_changes(self.atoms, atoms, tol, self.ignored_changes)
+
+    def get_property(self, name, atoms=None, allow_calculation=True):
+        """ASE's ``get_property``; the snapshot of ``atoms`` is taken in ``calculate``."""
+        if name not in self.implemented_properties:
+            raise PropertyNotImplementedError(f"{name} property not implemented")
+        changes = [] if atoms is None else self.check_state(atoms)
+        if changes:
+            self.results = {}
+        if name not in self.results:
+            if not allow_calculation:
+                return None
+            self.calculate(self.atoms if atoms is None else atoms, [name], changes)
+        result = self.results[name]
+        return result.copy() if isinstance(result, np.ndarray) else result
+
     def calculate(self, atoms=None, properties=("energy",), system_changes=all_changes):
-        super().calculate(atoms, properties, system_changes)
-        positions = self._positions(self.atoms)
-        forces, S_p, L_p, J_n, n_collapsed = compiled_kernel(positions, self.arrays, self.min_length_ratio)
-        if n_collapsed:
+        """One compiled pass gives energy, forces and (with a volume) stress; ``stresses``
+        asks for the per-node variant.  Results stay valid until the atoms change."""
+        if atoms is not None:
+            self.atoms = snapshot(self.atoms, atoms, [] if self.ignored_changes else system_changes)
+        node_virials = "stresses" in properties
+        last = self._pass
+        if (system_changes or last is None or last.arrays is not self.arrays or last.collapse != self.min_length_ratio
+                or (node_virials and last.node_virials is None)):
+            last = self._evaluate(node_virials)
+        self.results.update(energy=last.energy, free_energy=last.energy, forces=last.forces)
+        volume = self._volume(self.atoms) if "stress" in properties or node_virials else self._volume_or_none()
+        if volume is not None:
+            self.results["stress"] = last.virial / volume
+        if node_virials:
+            self.results["stresses"] = last.node_virials / volume
+
+    def _volume_or_none(self):
+        try:
+            return self._volume(self.atoms)
+        except ValueError:
+            return None
+
+    def _evaluate(self, node_virials):
+        self._pass = None  # no stale pass survives an error below
+        if len(self.atoms) != self.springs.n_nodes:
+            raise ValueError(f"atoms has {len(self.atoms)} nodes but the spring table is for {self.springs.n_nodes}")
+        last = KernelPass(self.atoms.positions, self.arrays, self.min_length_ratio, node_virials)
+        last.check_finite()
+        if last.n_collapsed:
+            L_p = last.L_p
             p = int(np.argmin(L_p / self.arrays.L0_p))
             raise SpringCollapseError(
                 f"spring {p} (nodes {tuple(self.springs.pairs_p2[p].tolist())}) has length {L_p[p]:.3g}, "
                 f"{L_p[p] / self.arrays.L0_p[p]:.3g} of its rest length; below min_length_ratio={self.min_length_ratio}")
-        self._tensions = (positions, S_p, L_p)  # positions belong to self.atoms, the calculator's own copy
-        e = energy(self.arrays, L_p, J_n)
-        self.results.update(energy=e, free_energy=e, forces=forces)
-        if "stress" in properties or "stresses" in properties:
-            virial_p6 = spring_virials(positions, self.arrays, S_p, L_p)
-            volume = self._volume(self.atoms)
-            self.results["stress"] = virial_p6.sum(axis=0) / volume
-            if "stresses" in properties:
-                n = self.springs.n_nodes
-                half = 0.5 * virial_p6 / volume
-                self.results["stresses"] = np.stack(
-                    [np.bincount(self.arrays.a_p, half[:, c], n) + np.bincount(self.arrays.b_p, half[:, c], n)
-                     for c in range(6)], axis=1)
+        self._pass = last
+        return last
 
     def spring_tensions(self, atoms):
         """Scalar spring forces S_p and lengths L_p at ``atoms`` (negative S: the spring pulls)."""
         self.get_property("forces", atoms)
-        return self._tensions[1], self._tensions[2]
+        return self._pass.S_p, self._pass.L_p
 
     def region_stress(self, atoms, select_p, volume):
         """Virial stress (Voigt, ASE sign) of the springs ``select_p`` over ``volume``."""
         S_p, L_p = self.spring_tensions(atoms)
-        virial_p6 = spring_virials(self._tensions[0], self.arrays, S_p, L_p)
+        virial_p6 = spring_virials(self._pass.positions, self.arrays, S_p, L_p)
         return virial_p6[select_p].sum(axis=0) / float(volume)
 
     def get_hessian(self, atoms, format="sparse"):
@@ -118,5 +147,5 @@ class MSMCalculator(Calculator):
         if format not in ("sparse", "dense"):
             raise ValueError(f"format={format!r}; choose 'sparse' or 'dense'")
         S_p, L_p = self.spring_tensions(atoms)
-        H = Linearisation(self._tensions[0], self.arrays, S_p, L_p).hessian()
+        H = Linearisation(self._pass.positions, self.arrays, S_p, L_p).hessian()
         return H if format == "sparse" else H.toarray()

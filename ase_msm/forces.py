@@ -22,29 +22,40 @@ compute the same thing; the tests check one against the other.
 import copy
 import functools
 
-import numba
 import numpy as np
+
+from . import kernel
+from .checks import finite_points
+
+
+def _frozen(array, dtype=np.float64):
+    array = np.array(array, dtype=dtype, order="C")  # an own copy, read-only: one compiled signature
+    array.setflags(write=False)
+    return array
 
 
 class SpringArrays:
-    """The per-spring and per-node constants the kernel reads, built once per table."""
+    """The per-spring and per-node constants the kernel reads, built once per table (read-only)."""
 
     def __init__(self, springs, D):
         self.D = float(D)
         self.n_nodes = springs.n_nodes
-        self.a_p = np.ascontiguousarray(springs.pairs_p2[:, 0])
-        self.b_p = np.ascontiguousarray(springs.pairs_p2[:, 1])
-        self.k_p = np.ascontiguousarray(springs.stiffness_p)
-        self.L0_p = np.ascontiguousarray(springs.rest_length_p)
-        self.inv_L0_p = 1.0 / self.L0_p
+        if self.n_nodes >= 2**31:
+            raise ValueError(f"n_nodes={self.n_nodes}: the kernel indexes nodes with int32")
+        self.a_p = _frozen(springs.pairs_p2[:, 0], np.int32)
+        self.b_p = _frozen(springs.pairs_p2[:, 1], np.int32)
+        self.k_p = _frozen(springs.stiffness_p)
+        self.L0_p = _frozen(springs.rest_length_p)
+        self.inv_L0_p = _frozen(1.0 / self.L0_p)
         degree_n = springs.degree_n
-        self.inv_degree_n = np.divide(1.0, degree_n, out=np.zeros(self.n_nodes), where=degree_n > 0)
+        self.inv_degree_n = _frozen(np.divide(1.0, degree_n, out=np.zeros(self.n_nodes), where=degree_n > 0))
+        self.isolated_n = np.flatnonzero(degree_n == 0)  # nodes no spring's length would flag as non-finite
 
     @functools.cached_property
     def kl2_sum_n(self):
         """<k L0^2>_n * b_n, the denominator of the dispersive energy (without D)."""
         kl2_p = self.k_p * self.L0_p**2
-        return np.bincount(self.a_p, kl2_p, self.n_nodes) + np.bincount(self.b_p, kl2_p, self.n_nodes)
+        return _frozen(np.bincount(self.a_p, kl2_p, self.n_nodes) + np.bincount(self.b_p, kl2_p, self.n_nodes))
 
     def replace(self, stiffness=None, rest_length=None):
         """The same springs with other k_p and/or L0_p, unvalidated (k of any sign: tuning
@@ -53,73 +64,61 @@ class SpringArrays:
         other.__dict__.pop("kl2_sum_n", None)
         for name, value in (("k_p", stiffness), ("L0_p", rest_length)):
             if value is not None:
-                value = np.ascontiguousarray(value, dtype=np.float64)
+                value = _frozen(value)
                 if value.shape != self.L0_p.shape:
                     raise ValueError(f"{name} has shape {value.shape}, expected {self.L0_p.shape}")
                 setattr(other, name, value)
         if rest_length is not None:
-            other.inv_L0_p = 1.0 / other.L0_p
+            other.inv_L0_p = _frozen(1.0 / other.L0_p)
         return other
 
 
-@numba.njit(cache=True, error_model="numpy")
-def _two_pass(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, collapse, f_n3, S_p, L_p, J_n):
-    direct = 1.0 - abs(D)
-    half_D = 0.5 * D
-    dispersive = D != 0.0
-    f_n3[:] = 0.0
-    J_n[:] = 0.0
-    n_collapsed = 0
-    for p in range(a_p.size):  # pass 1: lengths, direct part, J_n
-        a, b = a_p[p], b_p[p]
-        dx = x_n3[b, 0] - x_n3[a, 0]
-        dy = x_n3[b, 1] - x_n3[a, 1]
-        dz = x_n3[b, 2] - x_n3[a, 2]
-        L = np.sqrt(dx * dx + dy * dy + dz * dz)
-        if L <= collapse * L0_p[p]:
-            n_collapsed += 1
-            L = max(L, 1e-300)
-        L_p[p] = L
-        F = -k_p[p] * (L - L0_p[p])
-        S = direct * F
-        S_p[p] = S
-        if dispersive:
-            j = half_D * F * L0_p[p]
-            J_n[a] += j
-            J_n[b] += j
-        else:
-            s = S / L
-            f_n3[a, 0] -= s * dx
-            f_n3[a, 1] -= s * dy
-            f_n3[a, 2] -= s * dz
-            f_n3[b, 0] += s * dx
-            f_n3[b, 1] += s * dy
-            f_n3[b, 2] += s * dz
-    if dispersive:
-        for p in range(a_p.size):  # pass 2: redistribute J_n / b_n over the node's springs
-            a, b = a_p[p], b_p[p]
-            S = S_p[p] + (J_n[a] * inv_degree_n[a] + J_n[b] * inv_degree_n[b]) * inv_L0_p[p]
-            S_p[p] = S
-            s = S / L_p[p]
-            for c in range(3):
-                g = s * (x_n3[b, c] - x_n3[a, c])
-                f_n3[a, c] -= g
-                f_n3[b, c] += g
-    return n_collapsed
+class KernelPass:
+    """One compiled evaluation at ``positions_n3``: forces f_n3, tensions S_p, lengths L_p,
+    node sums J_n, the energy, the virial (Voigt, eV), per-node virials (or None), and
+    the counts of collapsed springs and of non-finite lengths."""
+
+    calls = 0  # compiled evaluations so far, all instances (tests count skipped work with it)
+
+    def __init__(self, positions_n3, arrays, collapse=0.0, node_virials=False):
+        KernelPass.calls += 1
+        self.arrays, self.collapse = arrays, float(collapse)
+        x_n3 = np.ascontiguousarray(positions_n3, dtype=np.float64)
+        if x_n3.ndim != 2 or x_n3.shape[1] != 3:
+            raise ValueError(f"positions must have shape (n, 3), got {x_n3.shape}")
+        if len(x_n3) != arrays.n_nodes:
+            raise ValueError(f"{len(x_n3)} positions but the spring table is for {arrays.n_nodes} nodes")
+        n, P = arrays.n_nodes, arrays.a_p.size
+        self.positions = x_n3
+        self.forces, self.S_p, self.L_p, self.J_n = np.empty((n, 3)), np.empty(P), np.empty(P), np.empty(n)
+        self.virial = np.empty(6)
+        node_virial_n6 = np.empty((n if node_virials else 0, 6))
+        function = kernel.TWO_PASS[arrays.D != 0.0, bool(node_virials)]
+        kl2_sum_n = arrays.kl2_sum_n if arrays.D != 0.0 else arrays.inv_degree_n  # unread for D = 0
+        self.energy, self.n_collapsed, self.n_bad = function(
+            x_n3, arrays.a_p, arrays.b_p, arrays.k_p, arrays.L0_p, arrays.inv_L0_p, arrays.D, arrays.inv_degree_n,
+            kl2_sum_n, self.collapse, self.forces, self.S_p, self.L_p, self.J_n, self.virial, node_virial_n6)
+        self.node_virials = node_virial_n6 if node_virials else None
+        if arrays.isolated_n.size and not np.isfinite(x_n3[arrays.isolated_n]).all():
+            self.n_bad += 1
+
+    def check_finite(self):
+        """ValueError naming the first non-finite position (or overflowing spring), if any."""
+        if self.n_bad:
+            finite_points(self.positions)
+            p = int(np.flatnonzero(~np.isfinite(self.L_p))[0])
+            raise ValueError(f"spring {p} has a non-finite length {self.L_p[p]} (positions overflow)")
 
 
 def compiled_kernel(positions_n3, arrays, collapse=0.0):
-    """Two-pass forces with numba.
+    """Two-pass forces with numba (``KernelPass`` has the energy and virial as well).
 
     Returns forces f_n3, tensions S_p, lengths L_p, node sums J_n and
     the number of springs no longer than ``collapse`` times their rest length.
     """
-    x_n3 = np.ascontiguousarray(positions_n3, dtype=np.float64)
-    n, P = arrays.n_nodes, arrays.a_p.size
-    f_n3, S_p, L_p, J_n = np.empty((n, 3)), np.empty(P), np.empty(P), np.empty(n)
-    n_collapsed = _two_pass(x_n3, arrays.a_p, arrays.b_p, arrays.k_p, arrays.L0_p, arrays.inv_L0_p,
-                            arrays.D, arrays.inv_degree_n, float(collapse), f_n3, S_p, L_p, J_n)
-    return f_n3, S_p, L_p, J_n, n_collapsed
+    out = KernelPass(positions_n3, arrays, collapse)
+    out.check_finite()
+    return out.forces, out.S_p, out.L_p, out.J_n, out.n_collapsed
 
 
 def reference_kernel(positions_n3, arrays, collapse=0.0):

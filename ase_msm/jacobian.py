@@ -17,6 +17,8 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 
+from .kernel import scatter_pair
+
 
 @numba.njit(cache=True)
 def hessian_product(v_n3, a_p, b_p, u_p3, c_p, kd_p, kl_p, inv_L0_p, inv_degree_n, dispersive, out_n3, dJ_n):
@@ -37,12 +39,7 @@ def hessian_product(v_n3, a_p, b_p, u_p3, c_p, kd_p, kl_p, inv_L0_p, inv_degree_
         h0 = g * u_p3[p, 0] - c_p[p] * d0
         h1 = g * u_p3[p, 1] - c_p[p] * d1
         h2 = g * u_p3[p, 2] - c_p[p] * d2
-        out_n3[a, 0] -= h0
-        out_n3[a, 1] -= h1
-        out_n3[a, 2] -= h2
-        out_n3[b, 0] += h0
-        out_n3[b, 1] += h1
-        out_n3[b, 2] += h2
+        scatter_pair(out_n3, a, b, h0, h1, h2)
     if dispersive:
         for p in range(a_p.size):  # pass 2: the redistributed change of J
             a, b = a_p[p], b_p[p]

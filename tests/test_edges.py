@@ -175,6 +175,9 @@ def test_isolated_and_weak_nodes_in_the_dispersive_pass():
         assert np.all(fast[0][7] == 0.0) and fast[3][7] == 0.0
         assert np.all(fast[0][[5, 6]] == 0.0)  # the only spring of 5-6 has k = 0
         assert np.isfinite(energy(arrays, fast[2], fast[3]))
+    x[7] = np.nan  # the isolated node: no spring length shows it, the kernel still refuses
+    with pytest.raises(ValueError, match="node 7 has a non-finite position"):
+        compiled_kernel(x, arrays)
 
 
 # --- bad input ---------------------------------------------------------------------------

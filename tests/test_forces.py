@@ -4,7 +4,7 @@ import pytest
 from matscipy.numerical import numerical_forces, numerical_hessian, numerical_stress
 
 from ase_msm import Material, MSMCalculator, SpringCollapseError
-from ase_msm.forces import SpringArrays, compiled_kernel, reference_kernel
+from ase_msm.forces import KernelPass, SpringArrays, compiled_kernel, energy, reference_kernel, spring_virials
 from ase_msm.scenes import expand, uniform_expansion_theory
 
 from conftest import MATERIALS, jiggle
@@ -46,6 +46,16 @@ def test_compiled_matches_reference(paper_cube, D):
     for name, a, b in zip(["forces", "S", "L", "J"], fast[:4], ref[:4]):
         assert np.abs(a - b).max() <= 1e-12 * np.abs(b).max(), name
     assert fast[4] == ref[4] == 0
+    virial_p6 = spring_virials(x, arrays, ref[1], ref[2])
+    virial_6 = virial_p6.sum(axis=0)
+    for node_virials in (False, True):
+        out = KernelPass(x, arrays, 0.5, node_virials)
+        assert out.energy == pytest.approx(energy(arrays, ref[2], ref[3]), rel=1e-12)
+        assert np.abs(out.virial - virial_6).max() <= 1e-12 * np.abs(virial_6).max()
+    half_p6 = 0.5 * virial_p6
+    node_n6 = np.stack([np.bincount(arrays.a_p, half_p6[:, c], arrays.n_nodes)
+                        + np.bincount(arrays.b_p, half_p6[:, c], arrays.n_nodes) for c in range(6)], axis=1)
+    assert np.abs(out.node_virials - node_n6).max() <= 1e-12 * np.abs(node_n6).max()
 
 
 def test_d0_forces_are_energy_gradient(small_random):
@@ -104,12 +114,54 @@ def test_lattice_uniform_expansion_is_exact(lattice, material, rule):
     assert np.abs(stress[3:]).max() < 1e-10 * expected
 
 
-def test_only_requested_properties(small_random):
-    atoms = free_atoms(small_random, small_random.springs, D=0.2)
-    atoms.get_forces()
-    assert "stress" not in atoms.calc.results and "stresses" not in atoms.calc.results
-    atoms.get_stress()
-    assert "stress" in atoms.calc.results
+def calls_during(action):
+    before = KernelPass.calls
+    action()
+    return KernelPass.calls - before
+
+
+@pytest.mark.parametrize("D", [0.0, 0.2])
+def test_one_pass_gives_energy_forces_and_stress(small_random, D):
+    """get_forces, then energy and stress at the same positions: one kernel call; the
+    per-node stresses need (and get) one more; the results match fresh calculators."""
+    atoms = free_atoms(small_random, small_random.springs, D=D)
+    assert calls_during(atoms.get_forces) == 1
+    assert "stresses" not in atoms.calc.results
+    assert calls_during(lambda: (atoms.get_stress(), atoms.get_potential_energy(), atoms.get_forces())) == 0
+    assert calls_during(atoms.get_stresses) == 1
+    assert calls_during(lambda: (atoms.get_stress(), atoms.get_stresses())) == 0
+    fresh = atoms.copy()
+    fresh.calc = MSMCalculator(small_random.springs, D=D)
+    assert np.allclose(fresh.get_stress(), atoms.get_stress(), rtol=0, atol=1e-12 * np.abs(fresh.get_stress()).max())
+    fresh.calc = MSMCalculator(small_random.springs, D=D)
+    assert fresh.get_potential_energy() == pytest.approx(atoms.get_potential_energy(), rel=1e-13)
+
+
+def test_changes_recompute(small_random):
+    """A moved node (even by 1e-12, even in place), a new cell, pbc or numbers, a reset
+    with other springs or another collapse ratio: the next call recomputes."""
+    atoms = free_atoms(small_random, small_random.springs, D=0.3)
+    calc = atoms.calc
+    f0, s0 = atoms.get_forces(apply_constraint=False), atoms.get_stress()
+    atoms.positions[5, 1] += 1e-12
+    assert calls_during(atoms.get_forces) == 1
+    atoms.positions[5, 1] += 1e-3
+    assert np.abs(atoms.get_forces(apply_constraint=False) - f0).max() > 1e-6
+    atoms.positions[5, 1] -= 1e-3 + 1e-12
+    assert np.array_equal(atoms.get_forces(apply_constraint=False), f0)
+    atoms.set_cell(atoms.cell * 2.0)
+    assert atoms.get_stress() == pytest.approx(s0 / 8.0, rel=1e-12)
+    for change in (lambda: atoms.set_pbc(True), lambda: atoms.numbers.__setitem__(0, 6)):
+        change()
+        assert calls_during(atoms.get_forces) == 1
+        assert calls_during(atoms.get_forces) == 0
+    calc.arrays = calc.arrays.replace(stiffness=2.0 * calc.arrays.k_p)
+    calc.results.clear()  # a table swapped in without reset: the pass is not reused
+    assert np.allclose(atoms.get_forces(apply_constraint=False), 2.0 * f0, rtol=1e-12, atol=1e-15)
+    calc.min_length_ratio = 0.99
+    calc.reset()
+    with pytest.raises(SpringCollapseError):
+        atoms.get_forces()
 
 
 def test_energy_is_reported_for_d0(small_random):
@@ -133,6 +185,9 @@ def test_calculator_rejects_bad_input(small_random):
         atoms.positions[3, 2] = bad
         with pytest.raises(ValueError, match="node 3 has a non-finite position"):
             atoms.get_forces()
+    atoms.positions[3, 2] = 1e200  # finite, but the spring lengths overflow
+    with pytest.raises(ValueError, match="non-finite length inf"):
+        atoms.get_forces()
     with pytest.raises(ValueError, match="atoms has 5 nodes but the spring table is for"):
         MSMCalculator(springs, D=0.0).get_forces(small_random.atoms[:5])
 

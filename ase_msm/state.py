@@ -1,0 +1,54 @@
+"""ASE's change detection and atoms snapshot, without the per-call temporaries.
+
+``system_changes`` gives what ``ase.calculators.calculator.compare_atoms`` gives (the
+same properties, the same absolute tolerance), but compares float arrays in one
+compiled loop that stops at the first difference instead of through ``np.allclose``'s
+temporaries.  ``snapshot`` keeps the calculator's copy of the atoms up to date, copying
+only the positions into the old copy when only the positions changed.
+"""
+import numba
+import numpy as np
+from ase.calculators.calculator import all_changes, equal
+from numba import types
+
+_F1 = types.Array(types.float64, 1, "C", readonly=True)
+
+
+@numba.njit(types.boolean(_F1, _F1, types.float64), cache=True)
+def _differ(a, b, tol):
+    """True when some |a_i - b_i| > tol (NaN differs from everything, inf equals itself)."""
+    for i in range(a.size):
+        if not abs(a[i] - b[i]) <= tol and a[i] != b[i]:
+            return True
+    return False
+
+
+def _same(a, b, tol):
+    if a.dtype == np.float64 and b.dtype == np.float64 and a.shape == b.shape \
+            and a.flags.c_contiguous and b.flags.c_contiguous:
+        return not _differ(a.reshape(-1), b.reshape(-1), tol)
+    return equal(a, b, atol=tol)
+
+
+def system_changes(old, atoms, tol=1e-15, excluded=()):
+    """The names in ``all_changes`` that differ between ``old`` (None: all) and ``atoms``."""
+    if old is None:
+        return list(all_changes)
+    check = set(all_changes) - set(excluded)
+    changes = [name for name in ("cell", "pbc") if name in check and not equal(
+        getattr(old, name), getattr(atoms, name), atol=tol)]
+    check -= {"cell", "pbc"}
+    changes += sorted(check & (set(old.arrays) ^ set(atoms.arrays)))
+    changes += [name for name in sorted(check & set(old.arrays) & set(atoms.arrays))
+                if not _same(old.arrays[name], atoms.arrays[name], tol)]
+    return changes
+
+
+def snapshot(old, atoms, changes):
+    """A copy of ``atoms``: ``old`` with new positions when only they changed, else atoms.copy()."""
+    if old is atoms:
+        return old
+    if old is not None and list(changes) == ["positions"] and len(old) == len(atoms):
+        np.copyto(old.arrays["positions"], atoms.arrays["positions"])
+        return old
+    return atoms.copy()
