@@ -1,4 +1,4 @@
-"""The ``ase-msm`` command line."""
+"""The ``ase-msm`` command line (BLAS pinned to one thread: ``ase_msm.threads``)."""
 import argparse
 import os
 import sys
@@ -7,6 +7,7 @@ import time
 from .material import Material
 from .network import random_network
 from .scenes import VARIANT_METRICS, compare_variants, cube_scene, plot_variants, relax_expanded_cube
+from .threads import one_blas_thread
 
 CUBE_COLUMNS = [("S_kL", "S_kL"), ("mean_sigma_scaled", "<s22>s"), ("mean_sigma_relaxed", "<s22>r"),
                 ("Delta_t_eps_relaxed", "Dt_e22"), ("Delta_t_sigma_relaxed", "Dt_s22"),
@@ -113,6 +114,7 @@ def _young(args):
     return 0
 
 
+@one_blas_thread  # every command: BLAS pinned to one thread around the numba work (ase_msm.threads)
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="ase-msm", description="Disordered mass-spring models (Kot 2021) for ASE")
     sub = parser.add_subparsers(dest="command", required=True)

@@ -1,4 +1,7 @@
-"""The paper's experiments as functions that return a report (Section 4)."""
+"""The paper's experiments as functions that return a report (Section 4).
+
+The scenes run with the BLAS pool pinned to one thread (``ase_msm.threads``).
+"""
 import os
 import time
 
@@ -12,6 +15,7 @@ from .hardy import HardyProbes, default_radius, node_probes, von_mises
 from .material import Material
 from .network import random_network
 from .solve import MSMNewton
+from .threads import one_blas_thread
 from .tuning import kl_score, variants
 
 
@@ -43,6 +47,7 @@ def uniaxial_atoms(network, springs, material, strain):
     return atoms
 
 
+@one_blas_thread  # BLAS pinned to one thread around the numba work (ase_msm.threads)
 def relax_expanded_cube(network=None, material=None, rule="k", strain=0.01, fmax=1e-6,
                         trajectory=None, logfile="-", optimizer=FIRE, max_steps=100_000):
     """Section 4: expand the cube uniformly, hold the non-inner nodes, relax.
@@ -105,6 +110,7 @@ def line_points(network, radius, count=61, axis=0, through=None):
     return points
 
 
+@one_blas_thread  # BLAS pinned to one thread around the numba work (ase_msm.threads)
 def cube_scene(network=None, material=None, rule="k", springs=None, strain=0.01, component=1,
                optimizer=None, fmax=1e-8, logfile=None, trajectory=None, extxyz=None):
     """Section 4, Figures 4-5: expand the cube uniformly, hold the non-inner nodes, relax,
@@ -206,6 +212,7 @@ def _write_extxyz(path, network, atoms, scaled_positions, radius):
 VARIANT_METRICS = ("Delta_t_eps_relaxed", "Delta_r_sigma", "Delta_t_sigma_relaxed")
 
 
+@one_blas_thread  # BLAS pinned to one thread around the numba work (ase_msm.threads)
 def compare_variants(network=None, material=None, strain=0.01, fmax=1e-8, logfile=None):
     """Figures 11-13: the cube scene for k const, kL const, kL-tune and ikL-tune.
 

@@ -24,9 +24,12 @@ def _differ(a, b, tol):
 
 
 def _same(a, b, tol):
-    if a.dtype == np.float64 and b.dtype == np.float64 and a.shape == b.shape \
-            and a.flags.c_contiguous and b.flags.c_contiguous:
+    if a.shape != b.shape:
+        return False
+    if a.dtype == np.float64 and b.dtype == np.float64 and a.flags.c_contiguous and b.flags.c_contiguous:
         return not _differ(a.reshape(-1), b.reshape(-1), tol)
+    if a.dtype.kind in "biu" and b.dtype.kind in "biu":  # integers: within tol < 1 means equal
+        return np.array_equal(a, b)
     return equal(a, b, atol=tol)
 
 

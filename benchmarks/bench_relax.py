@@ -6,11 +6,10 @@ typical spring force F_s = mean |S_p| in the scaled state.  The reference is
 MSMNewton to 1e-10 F_s; the error column is that of the bulk virial sigma_22.
 
 Run: python benchmarks/bench_relax.py [--quick]   (prints tables; LAMMPS rows need the
-`lammps` package, e.g. pip install lammps, and are skipped with a message otherwise)
+`lammps` package, see lammps_setup.py, and are skipped with a message otherwise)
 """
 import os
 import sys
-import tempfile
 import time
 import warnings
 
@@ -27,6 +26,7 @@ from ase_msm.scenes import expand  # noqa: E402
 from ase_msm.solve import MSMNewton, curvature_scale  # noqa: E402
 
 from bench_kernel import machine  # noqa: E402
+from lammps_setup import open_lammps  # noqa: E402
 
 STRAIN = 0.01
 
@@ -76,41 +76,17 @@ def lammps_relax(scene, ftol):
 
     Returns (positions, seconds of `minimize`, iterations) or raises ImportError/OSError.
     """
-    from lammps import lammps
-
     atoms = scene.fresh()
-    x_n3 = atoms.positions
-    springs = scene.springs
-    fixed = ~scene.network.inner
-    lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+    n = len(atoms)
+    lmp = open_lammps(scene.springs, atoms.positions, ~scene.network.inner)
     try:
-        with tempfile.TemporaryDirectory() as folder:
-            path = os.path.join(folder, "cube.data")
-            P, n = len(springs), len(x_n3)
-            lo, hi = x_n3.min(axis=0) - 1.0, x_n3.max(axis=0) + 1.0
-            with open(path, "w") as out:
-                out.write(f"ase_msm paper cube\n\n{n} atoms\n{P} bonds\n2 atom types\n{P} bond types\n\n")
-                for c, axis in enumerate("xyz"):
-                    out.write(f"{lo[c]:.10f} {hi[c]:.10f} {axis}lo {axis}hi\n")
-                out.write("\nMasses\n\n1 1.0\n2 1.0\n\nBond Coeffs\n\n")
-                np.savetxt(out, np.column_stack([np.arange(1, P + 1), 0.5 * springs.stiffness_p,
-                                                 springs.rest_length_p]), fmt="%d %.17g %.17g")
-                out.write("\nAtoms # bond\n\n")
-                np.savetxt(out, np.column_stack([np.arange(1, n + 1), np.ones(n), 1 + fixed, x_n3]),
-                           fmt="%d %d %d %.17g %.17g %.17g")
-                out.write("\nBonds\n\n")
-                ids = np.arange(1, P + 1)
-                np.savetxt(out, np.column_stack([ids, ids, springs.pairs_p2 + 1]), fmt="%d")
-            for command in ["units metal", "atom_style bond", "boundary f f f", "atom_modify map array sort 0 0",
-                            "bond_style harmonic", f"read_data {path}", "group frozen type 2",
-                            "fix hold frozen setforce 0.0 0.0 0.0", "neighbor 0.3 bin", "min_style cg",
-                            "thermo 0"]:
-                lmp.command(command)
-            t = time.perf_counter()
-            lmp.command(f"minimize 0.0 {ftol:g} 100000 1000000")
-            seconds = time.perf_counter() - t
-            positions = np.ctypeslib.as_array(lmp.gather_atoms("x", 1, 3)).reshape(n, 3).copy()
-            iterations = int(lmp.extract_global("ntimestep"))
+        for command in ["min_style cg", "thermo 0"]:
+            lmp.command(command)
+        t = time.perf_counter()
+        lmp.command(f"minimize 0.0 {ftol:g} 100000 1000000")
+        seconds = time.perf_counter() - t
+        positions = np.ctypeslib.as_array(lmp.gather_atoms("x", 1, 3)).reshape(n, 3).copy()
+        iterations = int(lmp.extract_global("ntimestep"))
     finally:
         lmp.close()
     return positions, seconds, iterations
