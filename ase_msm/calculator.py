@@ -3,8 +3,9 @@
 Forces come from ``forces.compiled_kernel`` (Section 3).  They are conservative only
 for D = 0 or where k L0^2 is the same for all springs of each node; otherwise the
 reported energy is a diagnostic, not a potential (see ``ase_msm.forces``), and an
-optimizer that line-searches on it can stall.  Use FIRE, an LBFGS/BFGS without line
-search, or ``ase_msm.solve.MSMNewton``.
+optimizer that line-searches on it can stall.  Use FIRE, LBFGS (no line search, with
+``alpha=curvature_scale(atoms)``), ODE12r or ``ase_msm.solve.MSMNewton``; BFGS converges
+too but costs a dense 3N x 3N eigendecomposition per step (see docs/ase.md).
 """
 import numpy as np
 from ase.calculators.calculator import Calculator, all_changes
@@ -12,6 +13,8 @@ from ase.calculators.calculator import Calculator, all_changes
 from .checks import finite_points
 from .forces import SpringArrays, compiled_kernel, energy, spring_virials
 from .jacobian import Linearisation
+from .material import D_RANGE, Material
+from .springs import SpringTable
 
 
 class SpringCollapseError(ValueError):
@@ -21,10 +24,17 @@ class SpringCollapseError(ValueError):
 class MSMCalculator(Calculator):
     """ASE calculator for a mass-spring network.
 
-    Parameters: ``springs`` (SpringTable), the dispersion from ``material`` (a
-    Material) or ``D`` directly; ``volume`` for the stress (default: the cell volume);
-    ``min_length_ratio``: a spring shorter than this fraction of its rest length
-    raises SpringCollapseError.
+    Parameters (kept in ``calc.parameters``, ASE style): ``springs`` (the SpringTable,
+    held by reference; a dict from ``SpringTable.todict()`` is accepted), the dispersion
+    from ``material`` (a Material, or its ``todict()``) or ``D`` directly (exactly one of
+    the two); ``volume`` for the stress (None: the cell volume); ``min_length_ratio``: a
+    spring shorter than this fraction of its rest length raises SpringCollapseError.
+
+    ``calc.set(name=value)`` or assigning ``calc.springs``, ``calc.material``, ``calc.D``,
+    ``calc.volume`` or ``calc.min_length_ratio`` validates the value, drops the results
+    and takes effect at the next call; setting ``material`` clears ``D`` and vice versa,
+    and ``calc.D`` follows the material.  ``todict()`` is what
+    ``MSMCalculator(**calc.todict())`` needs to rebuild the same calculator.
 
     Properties: energy (= free_energy), forces, stress (virial over the volume, ASE
     sign: tension positive, Voigt xx yy zz yz xz xy) and stresses (each spring's
@@ -33,30 +43,87 @@ class MSMCalculator(Calculator):
     """
 
     implemented_properties = ["energy", "free_energy", "forces", "stress", "stresses"]
+    default_parameters = {"material": None, "D": None, "volume": None, "min_length_ratio": 1e-6}
+    discard_results_on_any_change = True
     nolabel = True
 
-    def __init__(self, springs, material=None, D=None, volume=None, min_length_ratio=1e-6, **kwargs):
-        super().__init__(**kwargs)
+    def __init__(self, springs: "SpringTable | dict", material: "Material | dict | None" = None,
+                 D: float | None = None, volume: float | None = None, min_length_ratio: float = 1e-6,
+                 **kwargs):
         if (material is None) == (D is None):
             raise ValueError("give exactly one of material= or D=")
-        if D is None:
-            D = material.D
-        D = float(D)
-        if not (-0.5 < D < 1.0):
-            raise ValueError(f"D={D!r} is outside the open interval (-0.5, 1.0)")
-        if volume is not None and not (np.isfinite(volume) and volume > 0):
-            raise ValueError(f"volume={volume!r} must be a finite positive number")
-        self.springs = springs
-        self.material = material
-        self.volume = volume
-        self.min_length_ratio = float(min_length_ratio)
-        if not (0.0 <= self.min_length_ratio < 1.0):
-            raise ValueError(f"min_length_ratio={min_length_ratio!r} must lie in [0, 1)")
-        self.arrays = SpringArrays(springs, D)
+        self._arrays = None
+        self._tensions = None
+        super().__init__(springs=springs, material=material, D=D, volume=volume,
+                         min_length_ratio=min_length_ratio, **kwargs)
+
+    def _get_name(self) -> str:
+        return "msm"  # ase.db's calculator column and get_calculator_class("msm")
+
+    def set(self, **kwargs):
+        """Set parameters (validated); any change drops the results.  Returns the changed ones."""
+        if "springs" in kwargs:
+            kwargs["springs"] = _spring_table(kwargs["springs"])
+        if kwargs.get("material") is not None:
+            if kwargs.get("D") is not None:
+                raise ValueError("give exactly one of material= or D=")
+            kwargs["material"] = _material(kwargs["material"])
+            kwargs["D"] = None
+        elif kwargs.get("D") is not None:
+            kwargs["D"] = _dispersion(kwargs["D"])
+            kwargs["material"] = None
+        if kwargs.get("volume") is not None:
+            kwargs["volume"] = _positive("volume", kwargs["volume"])
+        if "min_length_ratio" in kwargs:
+            ratio = float(kwargs["min_length_ratio"])
+            if not (0.0 <= ratio < 1.0):
+                raise ValueError(f"min_length_ratio={kwargs['min_length_ratio']!r} must lie in [0, 1)")
+            kwargs["min_length_ratio"] = ratio
+        merged = {**self.parameters, **kwargs}
+        if merged.get("material") is None and merged.get("D") is None:
+            raise ValueError("give exactly one of material= or D=")
+        changed = super().set(**kwargs)
+        if changed:
+            self._arrays = None
+            self._tensions = None
+        return changed
+
+    def todict(self, skip_default: bool = True) -> dict:
+        """The parameters as plain values (the spring table as arrays): enough to rebuild."""
+        return super().todict(skip_default=skip_default)
+
+    def __repr__(self) -> str:
+        material = "" if self.material is None else f", material={self.material!r}"
+        volume = "cell" if self.volume is None else f"{self.volume:.6g}"
+        return (f"MSMCalculator({len(self.springs)} springs, {self.springs.n_nodes} nodes, "
+                f"D={self.D:.6g}{material}, volume={volume})")
+
+    springs = property(lambda self: self.parameters["springs"], lambda self, value: self.set(springs=value),
+                       doc="The SpringTable (assigning one resets the results).")
+    material = property(lambda self: self.parameters["material"], lambda self, value: self.set(material=value),
+                        doc="The Material, or None when D was given directly.")
+    volume = property(lambda self: self.parameters["volume"], lambda self, value: self.set(volume=value),
+                      doc="Volume for the stress (None: the cell volume).")
+    min_length_ratio = property(lambda self: self.parameters["min_length_ratio"],
+                                lambda self, value: self.set(min_length_ratio=value),
+                                doc="Shortest allowed spring length, as a fraction of its rest length.")
 
     @property
-    def D(self):
-        return self.arrays.D
+    def D(self) -> float:
+        """The dispersion fraction in use: the material's D, or the D given directly."""
+        material = self.parameters["material"]
+        return float(material.D if material is not None else self.parameters["D"])
+
+    @D.setter
+    def D(self, value: float):
+        self.set(D=value)
+
+    @property
+    def arrays(self) -> SpringArrays:
+        """The kernel's arrays for the current parameters, built on first use after a change."""
+        if self._arrays is None:
+            self._arrays = SpringArrays(self.springs, self.D)
+        return self._arrays
 
     def _positions(self, atoms):
         positions = finite_points(atoms.positions)
@@ -120,3 +187,33 @@ class MSMCalculator(Calculator):
         S_p, L_p = self.spring_tensions(atoms)
         H = Linearisation(self._tensions[0], self.arrays, S_p, L_p).hessian()
         return H if format == "sparse" else H.toarray()
+
+
+def _spring_table(value):
+    if isinstance(value, SpringTable):
+        return value
+    if isinstance(value, dict):
+        return SpringTable.fromdict(value)
+    raise ValueError(f"springs must be a SpringTable (or its todict()), got {type(value).__name__}")
+
+
+def _material(value):
+    if isinstance(value, Material):
+        return value
+    if isinstance(value, dict):
+        return Material(C=value["C"], D=value["D"])
+    raise ValueError(f"material must be a Material (or its todict()), got {type(value).__name__}")
+
+
+def _dispersion(value):
+    D = float(value)
+    if not (D_RANGE[0] < D < D_RANGE[1]):
+        raise ValueError(f"D={value!r} is outside the open interval {D_RANGE}")
+    return D
+
+
+def _positive(name, value):
+    value = float(value)
+    if not (np.isfinite(value) and value > 0):
+        raise ValueError(f"{name}={value!r} must be a finite positive number")
+    return value

@@ -58,7 +58,8 @@ class Material:
     C: float
     D: float
 
-    def __init__(self, K=None, nu=None, *, C=None, D=None):
+    def __init__(self, K: float | None = None, nu: float | None = None, *,
+                 C: float | None = None, D: float | None = None):
         if C is not None or D is not None:
             if K is not None or nu is not None or C is None or D is None:
                 raise ValueError("give either (K, nu) or (C, D), not a mix")
@@ -73,39 +74,47 @@ class Material:
         object.__setattr__(self, "C", C)
         object.__setattr__(self, "D", D)
 
+    def __repr__(self) -> str:
+        return (f"Material(K={self.K:.6g}, nu={self.nu:.6g}, C={self.C:.6g}, D={self.D:.6g}, "
+                f"E={self.E:.6g}, mu={self.mu:.6g})")
+
+    def todict(self) -> dict:
+        """{"C": ..., "D": ...}: ``Material(**material.todict())`` rebuilds it exactly."""
+        return {"C": self.C, "D": self.D}
+
     @classmethod
-    def from_C_D(cls, C, D):
+    def from_C_D(cls, C: float, D: float) -> "Material":
         return cls(C=C, D=D)
 
     @classmethod
-    def from_E_nu(cls, E, nu):
+    def from_E_nu(cls, E: float, nu: float) -> "Material":
         """E = 3K(1 - 2 nu), so K = E / (3 (1 - 2 nu))."""
         E = _check_positive("E", E)
         nu = _check_open("nu", nu, NU_RANGE)
         return cls(K=E / (3.0 * (1.0 - 2.0 * nu)), nu=nu)
 
     @property
-    def mu(self):
+    def mu(self) -> float:
         """Shear modulus, Eq. 9."""
         return self.C * (1.0 - abs(self.D))
 
     @property
-    def lam(self):
+    def lam(self) -> float:
         """First Lamé parameter, Eq. 10."""
         return self.C * (5.0 / 3.0 * self.D - abs(self.D) + 1.0)
 
     @property
-    def K(self):
+    def K(self) -> float:
         """Bulk modulus, Eq. 11."""
         return self.C * _bulk_factor(self.D)
 
     @property
-    def nu(self):
+    def nu(self) -> float:
         """Poisson ratio, Eq. 12."""
         return self.lam / (2.0 * (self.lam + self.mu))
 
     @property
-    def E(self):
+    def E(self) -> float:
         """Young's modulus, Eq. 13."""
         lam, mu = self.lam, self.mu
         return 2.0 * mu * (3.0 * lam + 2.0 * mu) / (2.0 * lam + 2.0 * mu)

@@ -77,8 +77,12 @@ class SpringTable:
     def __len__(self):
         return len(self.pairs_p2)
 
-    def __repr__(self):
-        return f"SpringTable({len(self)} springs, {self.n_nodes} nodes)"
+    def __repr__(self) -> str:
+        if not len(self):
+            return f"SpringTable(0 springs, {self.n_nodes} nodes)"
+        k, L0 = self.stiffness_p, self.rest_length_p
+        return (f"SpringTable({len(self)} springs, {self.n_nodes} nodes, k {k.min():.4g}..{k.max():.4g} eV/Å^2, "
+                f"L0 {L0.min():.4g}..{L0.max():.4g} Å)")
 
     @property
     def degree_n(self):
@@ -116,6 +120,19 @@ class SpringTable:
             stiffness = target / np.sum(lengths) / self.rest_length_p
         return self.replace(stiffness=stiffness)
 
-    def save_arrays(self):
+    def save_arrays(self) -> dict:
         return {"pairs": self.pairs_p2, "stiffness": self.stiffness_p,
                 "rest_length": self.rest_length_p}
+
+    def todict(self) -> dict:
+        """The table as plain arrays plus ``n_nodes``; ``SpringTable.fromdict`` inverts it."""
+        return {**self.save_arrays(), "n_nodes": self.n_nodes}
+
+    @classmethod
+    def fromdict(cls, dct: dict) -> "SpringTable":
+        """The table of ``todict()`` (also after a JSON round trip, e.g. through ase.db)."""
+        missing = {"pairs", "stiffness", "rest_length", "n_nodes"} - set(dct)
+        if missing:
+            raise ValueError(f"a spring table dict needs the keys {sorted(missing)}")
+        pairs = np.asarray(dct["pairs"], dtype=np.int64).reshape(-1, 2)
+        return cls(pairs, dct["stiffness"], dct["rest_length"], n_nodes=int(dct["n_nodes"]))
