@@ -10,7 +10,7 @@ too but costs a dense 3N x 3N eigendecomposition per step (see docs/ase.md).
 import numpy as np
 from ase.calculators.calculator import Calculator, all_changes
 
-from .checks import finite_points
+from .checks import check_open, check_positive, finite_points
 from .forces import SpringArrays, compiled_kernel, energy, spring_virials
 from .jacobian import Linearisation
 from .material import D_RANGE, Material
@@ -70,10 +70,10 @@ class MSMCalculator(Calculator):
             kwargs["material"] = _material(kwargs["material"])
             kwargs["D"] = None
         elif kwargs.get("D") is not None:
-            kwargs["D"] = _dispersion(kwargs["D"])
+            kwargs["D"] = check_open("D", kwargs["D"], D_RANGE)
             kwargs["material"] = None
         if kwargs.get("volume") is not None:
-            kwargs["volume"] = _positive("volume", kwargs["volume"])
+            kwargs["volume"] = check_positive("volume", kwargs["volume"])
         if "min_length_ratio" in kwargs:
             ratio = float(kwargs["min_length_ratio"])
             if not (0.0 <= ratio < 1.0):
@@ -204,16 +204,3 @@ def _material(value):
         return Material(C=value["C"], D=value["D"])
     raise ValueError(f"material must be a Material (or its todict()), got {type(value).__name__}")
 
-
-def _dispersion(value):
-    D = float(value)
-    if not (D_RANGE[0] < D < D_RANGE[1]):
-        raise ValueError(f"D={value!r} is outside the open interval {D_RANGE}")
-    return D
-
-
-def _positive(name, value):
-    value = float(value)
-    if not (np.isfinite(value) and value > 0):
-        raise ValueError(f"{name}={value!r} must be a finite positive number")
-    return value

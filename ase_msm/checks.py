@@ -1,4 +1,6 @@
 """Input checks shared across modules (bad input -> ValueError naming the value)."""
+import math
+
 import numpy as np
 
 
@@ -12,3 +14,20 @@ def finite_points(value, name="positions", item="node"):
         i = int(np.flatnonzero(bad)[0])
         raise ValueError(f"{item} {i} has a non-finite position {points[i].tolist()}")
     return points
+
+
+def check_open(name, value, bounds):
+    """``value`` as a float inside the open interval ``bounds``; ValueError naming it otherwise."""
+    value = float(value)
+    lo, hi = bounds
+    if not (lo < value < hi):
+        raise ValueError(f"{name}={value!r} is outside the open interval ({lo}, {hi})")
+    return value
+
+
+def check_positive(name, value):
+    """``value`` as a finite positive float; ValueError naming it otherwise."""
+    value = float(value)
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{name}={value!r} must be a finite positive number")
+    return value

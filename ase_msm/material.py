@@ -13,25 +13,11 @@ nu = 0.25 <-> D = 0 (plain springs), nu = 0 <-> D = -3/8; nu -> 0.5 (D -> 1) and
 nu -> -1 (D -> -0.5) are unstable limits and are excluded.
 """
 from dataclasses import dataclass
-import math
+
+from .checks import check_open as _check_open, check_positive as _check_positive
 
 NU_RANGE = (-1.0, 0.5)
 D_RANGE = (-0.5, 1.0)
-
-
-def _check_open(name, value, bounds):
-    value = float(value)
-    lo, hi = bounds
-    if not (lo < value < hi):
-        raise ValueError(f"{name}={value!r} is outside the open interval ({lo}, {hi})")
-    return value
-
-
-def _check_positive(name, value):
-    value = float(value)
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"{name}={value!r} must be a finite positive number")
-    return value
 
 
 def dispersion_from_poisson(nu):
