@@ -1,12 +1,48 @@
-"""ase_msm: disordered mass-spring models of amorphous solids for ASE (Kot 2021)."""
-from . import tuning
-from .calculator import MSMCalculator, SpringCollapseError
-from .hardy import HardyProbes, hardy_stresses, node_probes, von_mises
-from .material import Material
-from .network import Network, cubic_lattice_network, random_network
-from .solve import ConvergenceError, MSMNewton, curvature_scale
-from .springs import SpringTable
+"""ase_msm: disordered mass-spring models of amorphous solids for ASE (Kot 2021).
 
-__all__ = ["ConvergenceError", "HardyProbes", "MSMCalculator", "MSMNewton", "Material", "Network",
-           "SpringCollapseError", "SpringTable", "cubic_lattice_network", "curvature_scale", "hardy_stresses",
-           "node_probes", "random_network", "tuning", "von_mises"]
+The names below are imported on first use (PEP 562), so ``import ase_msm`` and the ASE
+plugin hook (``ase_msm.plugin``, loaded whenever ASE reads or writes a file) stay cheap.
+"""
+import importlib
+from importlib.metadata import PackageNotFoundError, version as _version
+from typing import TYPE_CHECKING
+
+try:
+    __version__ = _version("ase_msm")  # single source: pyproject.toml
+except PackageNotFoundError:  # running from a source tree that was never installed
+    __version__ = "0+unknown"
+
+_EXPORTS = {
+    "ConvergenceError": "solve", "MSMNewton": "solve", "curvature_scale": "solve",
+    "HardyProbes": "hardy", "hardy_stresses": "hardy", "node_probes": "hardy", "von_mises": "hardy",
+    "MSMCalculator": "calculator", "SpringCollapseError": "calculator",
+    "Material": "material", "SpringTable": "springs",
+    "Network": "network", "cubic_lattice_network": "network", "random_network": "network",
+}
+_MODULES = ("results", "tuning")
+
+__all__ = sorted([*_EXPORTS, *_MODULES, "__version__"])
+
+
+def __getattr__(name):
+    if name in _MODULES:
+        return importlib.import_module(f".{name}", __name__)
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'ase_msm' has no attribute {name!r}")
+
+
+def __dir__():
+    return __all__
+
+
+if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily
+    from . import results, tuning  # noqa: F401
+    from .calculator import MSMCalculator, SpringCollapseError  # noqa: F401
+    from .hardy import HardyProbes, hardy_stresses, node_probes, von_mises  # noqa: F401
+    from .material import Material  # noqa: F401
+    from .network import Network, cubic_lattice_network, random_network  # noqa: F401
+    from .solve import ConvergenceError, MSMNewton, curvature_scale  # noqa: F401
+    from .springs import SpringTable  # noqa: F401

@@ -8,7 +8,7 @@ optimizer that line-searches on it can stall.  Use FIRE, LBFGS (no line search, 
 too but costs a dense 3N x 3N eigendecomposition per step (see docs/ase.md).
 """
 import numpy as np
-from ase.calculators.calculator import Calculator, all_changes
+from ase.calculators.calculator import Calculator, all_changes, external_calculators, register_calculator_class
 
 from .checks import check_open, check_positive, finite_points
 from .forces import SpringArrays, compiled_kernel, energy, spring_virials
@@ -187,6 +187,10 @@ class MSMCalculator(Calculator):
         S_p, L_p = self.spring_tensions(atoms)
         H = Linearisation(self._tensions[0], self.arrays, S_p, L_p).hessian()
         return H if format == "sparse" else H.toarray()
+
+
+if "msm" not in external_calculators:  # ase.calculators.calculator.get_calculator_class("msm")
+    register_calculator_class("msm", MSMCalculator)
 
 
 def _spring_table(value):

@@ -14,7 +14,8 @@ from ase import Atoms
 from ase.constraints import FixAtoms
 from matscipy.neighbours import neighbour_list
 
-from .checks import finite_points
+from .checks import check_open, finite_points
+from .material import D_RANGE
 from .springs import SpringTable
 
 FORMAT = "ase_msm.network/1"
@@ -43,11 +44,19 @@ class Network:
                 f"{self.springs_per_inner_node:.2f} springs per inner node)")
 
     @property
-    def atoms(self):
+    def atoms(self) -> Atoms:
         """A new ase.Atoms of the nodes, cell = box, non-periodic; non-inner nodes carry FixAtoms."""
+        return self.make_atoms()
+
+    def make_atoms(self, constrained: bool = True) -> Atoms:
+        """A new ase.Atoms of the nodes ("X", mass 1 amu), cell = box, non-periodic, with the
+        per-node array ``inner``.  ``constrained``: the non-inner nodes carry FixAtoms (as
+        ``network.atoms``); False gives a copy without constraints, for tools that refuse or
+        ignore them (matscipy's ``fit_elastic_constants``, ``numerical_hessian``)."""
         atoms = Atoms(symbols=["X"] * len(self), positions=self.positions, cell=np.diag(self.box), pbc=False)
         atoms.set_array("inner", self.inner.astype(np.int8))
-        atoms.set_constraint(FixAtoms(mask=~self.inner))
+        if constrained:
+            atoms.set_constraint(FixAtoms(mask=~self.inner))
         return atoms
 
     @property
@@ -90,13 +99,16 @@ class Network:
             return self.springs.with_stiffness(material, rule, self.volume)
         raise ValueError(f"density={density!r}; choose 'bulk' or 'body'")
 
-    def save(self, path, overwrite=False):
-        """Write the network to ``path`` (.npz, no pickle), atomically."""
+    def save(self, path, overwrite: bool = False, D: float | None = None) -> None:
+        """Write the network to ``path`` (.npz, no pickle), atomically.  ``D``: a dispersion
+        to store with it, which ``ase.io.read`` gives the attached calculator."""
         path = os.fspath(path)
         if os.path.exists(path) and not overwrite:
             raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
         data = dict(format=np.array(FORMAT), positions=self.positions, box=self.box,
                     cutoff=np.array(self.cutoff), inner=self.inner, **self.springs.save_arrays())
+        if D is not None:
+            data["D"] = np.array(check_open("D", D, D_RANGE))
         folder = os.path.dirname(os.path.abspath(path))
         fd, tmp = tempfile.mkstemp(dir=folder, suffix=".npz.part")
         try:
@@ -108,8 +120,11 @@ class Network:
             raise
 
     @classmethod
-    def load(cls, path):
+    def load(cls, path) -> "Network":
         """Read a network written by ``save``; refuses pickles and foreign files."""
+        if os.path.isfile(path) and not zipfile.is_zipfile(path):
+            raise ValueError(f"{path} is not a readable ase_msm network file: not an .npz archive "
+                             "(trajectories and other ASE files are read with ase.io.read)")
         try:
             data = np.load(os.fspath(path), allow_pickle=False)
             if not isinstance(data, np.lib.npyio.NpzFile):  # a bare .npy array

@@ -76,9 +76,11 @@ def main(quick=False):
             print(f"{nu:5.2f} {atoms.calc.D:7.4f} {dt_max:14.3f} {dt:6.2f} {worst:11.3g} {final:15.3g} {kin:10.3g}")
     print("\nBFGS's cost (dense 3N x 3N update and eigendecomposition per step), same scene, nu = 0.25")
     print(f"{'optimizer':>28} {'nodes':>6} {'steps':>6} {'s':>7} {'s/step':>7}")
-    for side in ((5.0,) if quick else (5.0, 6.0)):
+    for side in ((5.0,) if quick else (5.0, 10.0)):
         small = random_network(box=(side,) * 3, seed=1)
         for name in ("FIRE", "LBFGS(alpha=curvature_scale)", "BFGS(alpha=curvature_scale)", "ODE12r", "MSMNewton"):
+            if name.startswith("BFGS") and side > 5.0:
+                continue  # a dense (3N)^2 matrix: 20 GB-steps on the paper cube
             atoms = scene(small, 0.25)
             kwargs = {"alpha": curvature_scale(atoms)} if "alpha" in name else {}
             opt = {"FIRE": FIRE, "ODE12r": ODE12r, "MSMNewton": MSMNewton}.get(name.split("(")[0]) or \

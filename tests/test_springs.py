@@ -1,3 +1,4 @@
+import ase.io
 import numpy as np
 import pytest
 
@@ -125,3 +126,7 @@ def test_load_rejects_foreign_and_truncated(tmp_path, small_random):
     truncated.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
     with pytest.raises(ValueError, match="not a readable ase_msm network file"):
         Network.load(truncated)
+    traj = tmp_path / "cube.traj"
+    ase.io.write(traj, small_random.atoms)
+    with pytest.raises(ValueError, match="not an .npz archive .*ase.io.read"):
+        Network.load(traj)

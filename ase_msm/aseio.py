@@ -1,0 +1,42 @@
+"""The ``msm-network`` io format for ASE: network files (``Network.save``'s .npz) as Atoms.
+
+``read_msm_network(path)`` gives the nodes as ``Network.make_atoms()`` does (cell = box,
+non-inner nodes under FixAtoms, per-node array ``inner``), ``atoms.info["msm_cutoff"]``,
+and an MSMCalculator carrying the file's spring table, with the dispersion ``D`` stored in
+the file (``Network.save(..., D=...)``, or written by ``write_msm_network``) and D = 0
+(plain springs) when the file has none; ``atoms.info["msm_D"]`` says which.
+``write_msm_network(path, atoms)`` writes Atoms that carry an MSMCalculator back as a
+network file (reference positions = the atoms' positions).  ASE finds both through the
+plugin in ``ase_msm.plugin``.
+"""
+import numpy as np
+from ase import Atoms
+
+from .calculator import MSMCalculator
+from .network import Network
+
+
+def read_msm_network(filename: str, index=None) -> Atoms:
+    """The network file ``filename`` as Atoms with an MSMCalculator (one image: ``index`` is ignored)."""
+    network = Network.load(filename)
+    with np.load(filename, allow_pickle=False) as data:
+        D = float(data["D"]) if "D" in data.files else 0.0
+    atoms = network.make_atoms()
+    atoms.info.update(msm_cutoff=network.cutoff, msm_D=D)
+    atoms.calc = MSMCalculator(network.springs, D=D)
+    return atoms
+
+
+def write_msm_network(filename: str, atoms: Atoms) -> None:
+    """Write ``atoms`` (with an MSMCalculator and ``info["msm_cutoff"]``) as a network file."""
+    if isinstance(atoms, (list, tuple)):
+        if len(atoms) != 1:
+            raise ValueError(f"a network file holds one image, got {len(atoms)}")
+        atoms = atoms[0]
+    if not isinstance(atoms.calc, MSMCalculator):
+        raise ValueError("writing a network file needs atoms whose calc is an MSMCalculator (the springs)")
+    if "msm_cutoff" not in atoms.info:
+        raise ValueError("writing a network file needs atoms.info['msm_cutoff'] (the spring cutoff)")
+    inner = atoms.get_array("inner").astype(bool) if "inner" in atoms.arrays else None
+    network = Network(atoms.positions, atoms.calc.springs, atoms.cell.lengths(), atoms.info["msm_cutoff"], inner)
+    network.save(filename, overwrite=True, D=atoms.calc.D)

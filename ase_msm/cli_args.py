@@ -1,0 +1,128 @@
+"""Command-line argument types and output-file handling for ``ase-msm``.
+
+Each validator is an argparse ``type=``: it returns the parsed value or raises
+``argparse.ArgumentTypeError`` naming the value and the allowed range, so a bad physical
+value is an argparse error (usage line, exit code 2, no traceback) at parse time:
+
+    parser.add_argument("--nu", type=poisson_ratio, default=0.25, help="Poisson ratio")
+
+``add_common_options(parser, outputs=True)`` adds ``--quiet`` (and ``--overwrite``);
+``check_outputs(parser, args, *names)`` refuses, at parse time, an output file that exists
+(without ``--overwrite``) or whose folder is missing; ``atomic_output(path)`` yields a
+temporary name in the same folder and renames it to ``path`` only when the block
+succeeds, so a failed or interrupted run leaves no partial file.  ``quiet(args)`` is a
+context manager that silences standard output with ``--quiet``.
+"""
+import argparse
+import contextlib
+import io
+import math
+import os
+import tempfile
+
+from .material import D_RANGE, NU_RANGE
+
+
+def _number(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    return value
+
+
+def positive_float(text: str) -> float:
+    """A finite number > 0 (moduli, force tolerances, lengths)."""
+    value = _number(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"{text} must be > 0")
+    return value
+
+
+def poisson_ratio(text: str) -> float:
+    """nu in the open interval (-1, 0.5): the limits are unstable (Section 2)."""
+    value = _number(text)
+    if not (NU_RANGE[0] < value < NU_RANGE[1]):
+        raise argparse.ArgumentTypeError(f"nu={text} is outside the open interval {NU_RANGE}")
+    return value
+
+
+def dispersion(text: str) -> float:
+    """D in the open interval (-0.5, 1)."""
+    value = _number(text)
+    if not (D_RANGE[0] < value < D_RANGE[1]):
+        raise argparse.ArgumentTypeError(f"D={text} is outside the open interval {D_RANGE}")
+    return value
+
+
+def strain(text: str) -> float:
+    """A non-zero engineering strain in (-1, 1) (relative length change)."""
+    value = _number(text)
+    if value == 0 or not (-1.0 < value < 1.0):
+        raise argparse.ArgumentTypeError(f"strain={text} must be non-zero and inside (-1, 1)")
+    return value
+
+
+def seed(text: str) -> int:
+    """A random seed: an integer in [0, 2^32)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seed {text!r} is not an integer") from None
+    if not (0 <= value < 2**32):
+        raise argparse.ArgumentTypeError(f"seed {text} must lie in [0, 2^32)")
+    return value
+
+
+def add_common_options(parser: argparse.ArgumentParser, outputs: bool = True) -> None:
+    """``--quiet`` and, for commands that write files, ``--overwrite``."""
+    parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    if outputs:
+        parser.add_argument("--overwrite", action="store_true", help="replace existing output files")
+
+
+def check_outputs(parser: argparse.ArgumentParser, args: argparse.Namespace, *names: str) -> None:
+    """argparse errors for the output options ``names`` (values '' or None: no file)."""
+    for name in names:
+        path = getattr(args, name)
+        if not path:
+            continue
+        folder = os.path.dirname(os.path.abspath(path))
+        option = "--" + name.replace("_", "-")
+        if not os.path.isdir(folder):
+            parser.error(f"{option} {path}: the folder {folder} does not exist")
+        if os.path.exists(path) and not getattr(args, "overwrite", False):
+            parser.error(f"{option} {path} exists; pass --overwrite or choose another name")
+
+
+@contextlib.contextmanager
+def atomic_output(path: str):
+    """Yield a temporary path beside ``path`` (same extension); rename it to ``path`` on
+    success, delete it on any error or interrupt.  ``path`` None or '': yields None."""
+    if not path:
+        yield None
+        return
+    path = os.fspath(path)
+    folder, base = os.path.split(os.path.abspath(path))
+    stem, ext = os.path.splitext(base)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{stem}.", suffix=f".part{ext}")
+    os.close(fd)
+    os.unlink(tmp)  # writers that refuse an existing file (ours do) get a fresh name
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+@contextlib.contextmanager
+def quiet(args: argparse.Namespace):
+    """Swallow standard output when ``args.quiet`` is set."""
+    if getattr(args, "quiet", False):
+        with contextlib.redirect_stdout(io.StringIO()):
+            yield
+    else:
+        yield
