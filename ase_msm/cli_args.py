@@ -83,8 +83,11 @@ def add_common_options(parser: argparse.ArgumentParser, outputs: bool = True) ->
         parser.add_argument("--overwrite", action="store_true", help="replace existing output files")
 
 
-def check_outputs(parser: argparse.ArgumentParser, args: argparse.Namespace, *names: str) -> None:
-    """argparse errors for the output options ``names`` (values '' or None: no file)."""
+def check_outputs(parser: argparse.ArgumentParser, args: argparse.Namespace, *names: str,
+                  append: tuple = ("db",)) -> None:
+    """argparse errors for the output options ``names`` (values '' or None: no file).
+
+    Options in ``append`` (a database collects rows) may name an existing file."""
     for name in names:
         path = getattr(args, name)
         if not path:
@@ -93,7 +96,7 @@ def check_outputs(parser: argparse.ArgumentParser, args: argparse.Namespace, *na
         option = "--" + name.replace("_", "-")
         if not os.path.isdir(folder):
             parser.error(f"{option} {path}: the folder {folder} does not exist")
-        if os.path.exists(path) and not getattr(args, "overwrite", False):
+        if os.path.exists(path) and name not in append and not getattr(args, "overwrite", False):
             parser.error(f"{option} {path} exists; pass --overwrite or choose another name")
 
 

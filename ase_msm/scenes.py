@@ -159,6 +159,7 @@ def cube_scene(network=None, material=None, rule="k", springs=None, strain=0.01,
         _write_extxyz(extxyz, network, atoms, scaled_positions, radius)
         clock.lap("extxyz")
     report["times"] = clock.laps
+    report["atoms"] = atoms  # the relaxed state, with its calculator (for results.write_row)
     return report
 
 

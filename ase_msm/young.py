@@ -58,20 +58,21 @@ def block_compression(network=None, material=None, springs=None, rule="kL", stra
     E_plain = forces[0] / (network.box[1] * network.box[2]) / strain
     return dict(E=E, E_plain=E_plain, E_theory=material.E, ratio=E / material.E, ratio_plain=E_plain / material.E,
                 plane_forces=forces, springs_per_inner_node=network.springs_per_inner_node,
-                steps=opt.nsteps, converged=bool(converged), t_setup=t1 - t0, t_relax=t2 - t1)
+                steps=opt.nsteps, converged=bool(converged), t_setup=t1 - t0, t_relax=t2 - t1, atoms=atoms)
 
 
 CUTOFFS = (0.70, 0.75, 0.80, 0.85, 0.885, 0.95, 1.0)
 
 
 def connectivity_sweep(cutoffs=CUTOFFS, material=None, box=BLOCK, min_dist=0.46, seed=1, strain=-0.01,
-                       variant_names=None, logfile=None):
+                       variant_names=None, logfile=None, on_state=None):
     """Figure 14: E / E_theory against the springs per inner node <S>, for the four variants.
 
     <S> is varied through the spring cutoff at fixed ``min_dist``.  Returns a list of rows
     (cutoff, <S>, variant, E ratio by Eq. 24, plain F/A ratio, seconds); a network the
     solver finds floppy gives a row with ``failed`` (the ConvergenceError's message) and
-    no ratios.
+    no ratios.  ``on_state(network, springs, row, report)`` is called after each finished
+    block (e.g. to write a database row).
     """
     from .solve import ConvergenceError
     from .tuning import variants
@@ -91,6 +92,8 @@ def connectivity_sweep(cutoffs=CUTOFFS, material=None, box=BLOCK, min_dist=0.46,
                 continue
             rows.append(row | dict(ratio=report["ratio"], ratio_plain=report["ratio_plain"],
                                    converged=report["converged"], seconds=tuning.seconds + report["t_relax"]))
+            if on_state is not None:
+                on_state(network, springs, rows[-1], report)
     return rows
 
 

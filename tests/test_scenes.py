@@ -52,11 +52,12 @@ def test_cube_scene_report_and_files(cube6, tmp_path):
         cube_scene(cube6, material, rule="kL", trajectory=traj)
 
 
-def test_demo_refuses_to_overwrite(tmp_path, monkeypatch):
+def test_demo_refuses_to_overwrite(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "cube.traj").write_bytes(b"keep me")
-    with pytest.raises(SystemExit, match="cube.traj exists"):
+    with pytest.raises(SystemExit) as stop:
         main(["demo"])
+    assert stop.value.code == 2 and "cube.traj exists" in capsys.readouterr().err
     assert (tmp_path / "cube.traj").read_bytes() == b"keep me"
 
 

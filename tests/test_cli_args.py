@@ -1,0 +1,108 @@
+"""The CLI checks every physical argument at parse time and never leaves a partial file."""
+import os
+
+import pytest
+from ase.db import connect
+from ase.io import read
+
+from ase_msm import cli, random_network, results
+from ase_msm.cli_args import atomic_output
+
+
+def exits_with_usage_error(capsys, argv, message):
+    with pytest.raises(SystemExit) as stop:
+        cli.main(argv)
+    err = capsys.readouterr().err
+    assert stop.value.code == 2, err
+    assert "usage: ase-msm" in err and message in err and "Traceback" not in err
+    return err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["cube", "--nu", "0.7"], "nu=0.7 is outside the open interval (-1.0, 0.5)"),
+    (["cube", "--nu", "-1"], "nu=-1 is outside"),
+    (["cube", "--K", "-1"], "--K: -1 must be > 0"),
+    (["cube", "--K", "nan"], "'nan' is not a finite number"),
+    (["cube", "--strain", "0"], "strain=0 must be non-zero"),
+    (["cube", "--seeds", "1", "x"], "seed 'x' is not an integer"),
+    (["young", "--nu", "0.6"], "nu=0.6 is outside"),
+    (["young", "--strain", "-1.5"], "strain=-1.5 must be non-zero and inside (-1, 1)"),
+    (["demo", "--fmax", "-1"], "--fmax: -1 must be > 0"),
+    (["demo", "--fmax", "0"], "--fmax: 0 must be > 0"),
+    (["demo", "--seed", "-3"], "seed -3 must lie in [0, 2^32)"),
+    (["demo", "--output", "no/such/folder/c.traj"], "does not exist"),
+    (["cube", "--db", "no/such/folder/r.db"], "does not exist"),
+])
+def test_bad_arguments_are_usage_errors(capsys, argv, message):
+    exits_with_usage_error(capsys, argv, message)
+
+
+def test_every_option_has_help_with_its_default():
+    parser = cli.build_parser()
+    for name, sub in parser._subparsers._group_actions[0].choices.items():
+        text = sub.format_help()
+        assert "--quiet" in text and "--db" in text, name
+        for action in sub._actions:
+            if action.option_strings and action.dest != "help":
+                assert action.help, (name, action.dest)
+        assert "(default: " in text, name
+    assert "(default: 1e-06)" in parser._subparsers._group_actions[0].choices["demo"].format_help()
+    writes = {"demo": "--overwrite", "variants": "--overwrite", "young": "--overwrite"}
+    for name, option in writes.items():
+        assert option in parser._subparsers._group_actions[0].choices[name].format_help()
+
+
+def test_existing_output_needs_overwrite(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for argv in (["demo"], ["variants"], ["young", "--sweep"]):
+        target = {"demo": "cube.traj", "variants": "variants.png", "young": "young_sweep.png"}[argv[0]]
+        (tmp_path / target).write_bytes(b"precious")
+        exits_with_usage_error(capsys, argv, f"{target} exists; pass --overwrite")
+        assert (tmp_path / target).read_bytes() == b"precious"
+
+
+def test_failed_or_interrupted_run_leaves_no_file(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+
+    def breaks(error):
+        def relax(*args, trajectory=None, **kwargs):
+            with open(trajectory, "wb") as handle:
+                handle.write(b"half a frame")
+            raise error
+        return relax
+
+    for error in (RuntimeError("solver failed"), KeyboardInterrupt()):
+        monkeypatch.setattr(cli, "relax_expanded_cube", breaks(error))
+        with pytest.raises(type(error)):
+            cli.main(["demo", "--quiet", "--output", "c.traj"])
+        assert os.listdir(tmp_path) == []  # neither c.traj nor the temporary file
+
+
+def test_atomic_output_replaces_only_on_success(tmp_path):
+    target = tmp_path / "out.txt"
+    target.write_text("old")
+    with pytest.raises(ValueError):
+        with atomic_output(target) as tmp:
+            assert tmp.endswith(".txt") and os.path.dirname(tmp) == str(tmp_path)
+            open(tmp, "w").write("partial")
+            raise ValueError
+    assert target.read_text() == "old" and os.listdir(tmp_path) == ["out.txt"]
+    with atomic_output(target) as tmp:
+        open(tmp, "w").write("new")
+    assert target.read_text() == "new" and os.listdir(tmp_path) == ["out.txt"]
+
+
+def test_demo_quiet_writes_trajectory_and_database(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    small = random_network(box=(4.0, 4.0, 4.0), seed=2)
+    monkeypatch.setattr(cli, "random_network", lambda seed: small)  # the paper cube takes longer; same code path
+    assert cli.main(["demo", "--quiet", "--fmax", "1e-3", "--db", "r.db"]) == 0
+    assert capsys.readouterr().out == ""
+    frames = read("cube.traj", ":")
+    assert len(frames) >= 2
+    assert [row.variant for row in connect("r.db").select()] == ["k const"]
+    network, springs, atoms = results.read_row("r.db", scene="demo")
+    assert len(network) == len(frames[-1]) and (atoms.positions == frames[-1].positions).all()
+    assert abs(atoms.get_forces()).max() < 1e-3 * 1.01
+    assert cli.main(["demo", "--quiet", "--fmax", "1e-3", "--overwrite", "--db", "r.db"]) == 0
+    assert len(connect("r.db")) == 2  # a database collects rows
