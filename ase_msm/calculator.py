@@ -162,18 +162,18 @@ class MSMCalculator(Calculator):
                     [np.bincount(self.arrays.a_p, half[:, c], n) + np.bincount(self.arrays.b_p, half[:, c], n)
                      for c in range(6)], axis=1)
 
-    def spring_tensions(self, atoms):
+    def spring_tensions(self, atoms) -> tuple[np.ndarray, np.ndarray]:
         """Scalar spring forces S_p and lengths L_p at ``atoms`` (negative S: the spring pulls)."""
         self.get_property("forces", atoms)
         return self._tensions[1], self._tensions[2]
 
-    def region_stress(self, atoms, select_p, volume):
+    def region_stress(self, atoms, select_p, volume: float) -> np.ndarray:
         """Virial stress (Voigt, ASE sign) of the springs ``select_p`` over ``volume``."""
         S_p, L_p = self.spring_tensions(atoms)
         virial_p6 = spring_virials(self._tensions[0], self.arrays, S_p, L_p)
         return virial_p6[select_p].sum(axis=0) / float(volume)
 
-    def get_hessian(self, atoms, format="sparse"):
+    def get_hessian(self, atoms, format: str = "sparse"):
         """The force Jacobian H = -df/dx at ``atoms`` (3N x 3N), matscipy's ``get_hessian`` layout.
 
         H[3i + c, 3j + d] = -d f_ic / d x_jd, so f(x + v) ~ f(x) - H v.  Symmetric (the

@@ -24,7 +24,7 @@ FORMAT = "ase_msm.network/1"
 class Network:
     """Nodes, springs and the inner mask of one body (a box from 0 to ``box``)."""
 
-    def __init__(self, positions, springs, box, cutoff, inner=None):
+    def __init__(self, positions, springs: SpringTable, box, cutoff: float, inner=None):
         positions = finite_points(positions)
         if springs.n_nodes != len(positions):
             raise ValueError(f"spring table is for {springs.n_nodes} nodes, the network has {len(positions)}")
@@ -36,10 +36,10 @@ class Network:
         if self.inner.shape != (len(positions),):
             raise ValueError(f"inner mask has shape {self.inner.shape}, expected ({len(positions)},)")
 
-    def __len__(self):
+    def __len__(self) -> int:
         return len(self.positions)
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (f"Network({len(self)} nodes, {len(self.springs)} springs, "
                 f"{self.springs_per_inner_node:.2f} springs per inner node)")
 
@@ -60,15 +60,15 @@ class Network:
         return atoms
 
     @property
-    def springs_per_inner_node(self):
+    def springs_per_inner_node(self) -> float:
         degree = self.springs.degree_n[self.inner]
         return float(degree.mean()) if degree.size else 0.0
 
     @property
-    def volume(self):
+    def volume(self) -> float:
         return float(np.prod(self.box))
 
-    def bulk_region(self):
+    def bulk_region(self) -> tuple[np.ndarray, np.ndarray]:
         """The box shrunk by ``cutoff`` on every side: where the inner nodes are."""
         lo = np.full(3, self.cutoff)
         hi = self.box - self.cutoff
@@ -76,13 +76,13 @@ class Network:
             raise ValueError(f"box {tuple(self.box)} has no bulk: it is thinner than 2 * cutoff = {2 * self.cutoff}")
         return lo, hi
 
-    def bulk_springs(self):
+    def bulk_springs(self) -> np.ndarray:
         """Bool mask of springs whose midpoint lies in the bulk region."""
         lo, hi = self.bulk_region()
         mid = 0.5 * (self.positions[self.springs.pairs_p2[:, 0]] + self.positions[self.springs.pairs_p2[:, 1]])
         return np.all((mid >= lo) & (mid <= hi), axis=1)
 
-    def with_stiffness(self, material, rule="k", density="bulk"):
+    def with_stiffness(self, material, rule: str = "k", density: str = "bulk") -> SpringTable:
         """A spring table with Eq. 15 stiffness for ``material``.
 
         density="bulk": the sum of Eq. 15 runs over the springs whose midpoints lie in
@@ -243,7 +243,8 @@ def spatial_order(positions, cell):
     return positions[np.lexsort((positions[:, 0], key[:, 1], key[:, 2]))]
 
 
-def random_network(box=(10.0, 10.0, 10.0), min_dist=0.46, cutoff=0.885, seed=0, max_rejections=10_000):
+def random_network(box=(10.0, 10.0, 10.0), min_dist: float = 0.46, cutoff: float = 0.885, seed: int = 0,
+                   max_rejections: int = 10_000) -> Network:
     """The disordered network of Section 4: random points, springs closer than ``cutoff``.
 
     Defaults are the paper's cube: 10 x 10 x 10, minL = 0.92 * 0.5, maxL = 1.77 * 0.5.
@@ -260,7 +261,7 @@ def random_network(box=(10.0, 10.0, 10.0), min_dist=0.46, cutoff=0.885, seed=0, 
     return Network(positions, springs, box, cutoff)
 
 
-def cubic_lattice_network(shape=(10, 10, 10), spacing=1.0):
+def cubic_lattice_network(shape=(10, 10, 10), spacing: float = 1.0) -> Network:
     """A simple cubic lattice with nearest and next-nearest neighbour springs (18 per inner node).
 
     Node (i, j, k) sits at ((i, j, k) + 0.5) * spacing, so the box (shape * spacing) is

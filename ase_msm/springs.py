@@ -25,7 +25,7 @@ class SpringTable:
     each violation raises ValueError naming the offending spring.
     """
 
-    def __init__(self, pairs, stiffness, rest_length, n_nodes=None):
+    def __init__(self, pairs, stiffness, rest_length, n_nodes: int | None = None):
         pairs = np.asarray(pairs)
         if pairs.ndim != 2 or pairs.shape[1] != 2:
             raise ValueError(f"pairs must have shape (P, 2), got {pairs.shape}")
@@ -74,7 +74,7 @@ class SpringTable:
         self.rest_length_p = _frozen(rest_length)
         self.n_nodes = n_nodes
 
-    def __len__(self):
+    def __len__(self) -> int:
         return len(self.pairs_p2)
 
     def __repr__(self) -> str:
@@ -85,11 +85,11 @@ class SpringTable:
                 f"L0 {L0.min():.4g}..{L0.max():.4g} Å)")
 
     @property
-    def degree_n(self):
+    def degree_n(self) -> np.ndarray:
         """Number of springs attached to each node (b_n in Section 3)."""
         return np.bincount(self.pairs_p2.ravel(), minlength=self.n_nodes)
 
-    def replace(self, stiffness=None, rest_length=None):
+    def replace(self, stiffness=None, rest_length=None) -> "SpringTable":
         """A new, validated table with other stiffnesses or rest lengths."""
         return SpringTable(
             self.pairs_p2,
@@ -98,7 +98,7 @@ class SpringTable:
             n_nodes=self.n_nodes,
         )
 
-    def with_stiffness(self, material, rule="k", volume=None, select_p=None):
+    def with_stiffness(self, material, rule: str = "k", volume: float | None = None, select_p=None) -> "SpringTable":
         """Stiffness from Eq. 15, (5/3) C = (1/(9V)) sum_p k_p L_p^2.
 
         ``rule="k"``: one k for all springs; ``rule="kL"``: k_p L_p constant.

@@ -71,6 +71,8 @@ def test_failed_or_interrupted_run_leaves_no_file(capsys, tmp_path, monkeypatch)
             raise error
         return relax
 
+    small = random_network(box=(3.0, 3.0, 3.0), seed=1)
+    monkeypatch.setattr(cli, "random_network", lambda seed: small)
     for error in (RuntimeError("solver failed"), KeyboardInterrupt()):
         monkeypatch.setattr(cli, "relax_expanded_cube", breaks(error))
         with pytest.raises(type(error)):
@@ -106,3 +108,14 @@ def test_demo_quiet_writes_trajectory_and_database(capsys, tmp_path, monkeypatch
     assert abs(atoms.get_forces()).max() < 1e-3 * 1.01
     assert cli.main(["demo", "--quiet", "--fmax", "1e-3", "--overwrite", "--db", "r.db"]) == 0
     assert len(connect("r.db")) == 2  # a database collects rows
+
+
+def test_cube_writes_one_row_per_state(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    small = {seed: random_network(box=(5.0, 5.0, 5.0), seed=seed) for seed in (1, 2)}
+    monkeypatch.setattr(cli, "random_network", lambda seed: small[seed])
+    assert cli.main(["cube", "--quiet", "--rules", "k", "kL", "--seeds", "1", "2", "--db", "r.db"]) == 0
+    rows = list(connect("r.db").select(scene="cube"))
+    assert [(row.variant, row.seed) for row in rows] == [("k const", 1), ("k const", 2), ("kL const", 1),
+                                                         ("kL const", 2)]
+    assert all(row.converged and row.nodes == len(small[row.seed]) for row in rows)
