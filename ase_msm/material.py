@@ -13,25 +13,11 @@ nu = 0.25 <-> D = 0 (plain springs), nu = 0 <-> D = -3/8; nu -> 0.5 (D -> 1) and
 nu -> -1 (D -> -0.5) are unstable limits and are excluded.
 """
 from dataclasses import dataclass
-import math
+
+from .checks import check_open as _check_open, check_positive as _check_positive
 
 NU_RANGE = (-1.0, 0.5)
 D_RANGE = (-0.5, 1.0)
-
-
-def _check_open(name, value, bounds):
-    value = float(value)
-    lo, hi = bounds
-    if not (lo < value < hi):
-        raise ValueError(f"{name}={value!r} is outside the open interval ({lo}, {hi})")
-    return value
-
-
-def _check_positive(name, value):
-    value = float(value)
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"{name}={value!r} must be a finite positive number")
-    return value
 
 
 def dispersion_from_poisson(nu):
@@ -58,7 +44,8 @@ class Material:
     C: float
     D: float
 
-    def __init__(self, K=None, nu=None, *, C=None, D=None):
+    def __init__(self, K: float | None = None, nu: float | None = None, *,
+                 C: float | None = None, D: float | None = None):
         if C is not None or D is not None:
             if K is not None or nu is not None or C is None or D is None:
                 raise ValueError("give either (K, nu) or (C, D), not a mix")
@@ -73,39 +60,47 @@ class Material:
         object.__setattr__(self, "C", C)
         object.__setattr__(self, "D", D)
 
+    def __repr__(self) -> str:
+        return (f"Material(K={self.K:.6g}, nu={self.nu:.6g}, C={self.C:.6g}, D={self.D:.6g}, "
+                f"E={self.E:.6g}, mu={self.mu:.6g})")
+
+    def todict(self) -> dict:
+        """{"C": ..., "D": ...}: ``Material(**material.todict())`` rebuilds it exactly."""
+        return {"C": self.C, "D": self.D}
+
     @classmethod
-    def from_C_D(cls, C, D):
+    def from_C_D(cls, C: float, D: float) -> "Material":
         return cls(C=C, D=D)
 
     @classmethod
-    def from_E_nu(cls, E, nu):
+    def from_E_nu(cls, E: float, nu: float) -> "Material":
         """E = 3K(1 - 2 nu), so K = E / (3 (1 - 2 nu))."""
         E = _check_positive("E", E)
         nu = _check_open("nu", nu, NU_RANGE)
         return cls(K=E / (3.0 * (1.0 - 2.0 * nu)), nu=nu)
 
     @property
-    def mu(self):
+    def mu(self) -> float:
         """Shear modulus, Eq. 9."""
         return self.C * (1.0 - abs(self.D))
 
     @property
-    def lam(self):
+    def lam(self) -> float:
         """First Lamé parameter, Eq. 10."""
         return self.C * (5.0 / 3.0 * self.D - abs(self.D) + 1.0)
 
     @property
-    def K(self):
+    def K(self) -> float:
         """Bulk modulus, Eq. 11."""
         return self.C * _bulk_factor(self.D)
 
     @property
-    def nu(self):
+    def nu(self) -> float:
         """Poisson ratio, Eq. 12."""
         return self.lam / (2.0 * (self.lam + self.mu))
 
     @property
-    def E(self):
+    def E(self) -> float:
         """Young's modulus, Eq. 13."""
         lam, mu = self.lam, self.mu
         return 2.0 * mu * (3.0 * lam + 2.0 * mu) / (2.0 * lam + 2.0 * mu)
