@@ -3,15 +3,20 @@
 Forces come from ``forces.compiled_kernel`` (Section 3).  They are conservative only
 for D = 0 or where k L0^2 is the same for all springs of each node; otherwise the
 reported energy is a diagnostic, not a potential (see ``ase_msm.forces``), and an
-optimizer that line-searches on it can stall.  Use FIRE, an LBFGS/BFGS without line
-search, or ``ase_msm.solve.MSMNewton``.
+optimizer that line-searches on it can stall.  Use FIRE, LBFGS (no line search, with
+``alpha=curvature_scale(atoms)``), ODE12r or ``ase_msm.solve.MSMNewton``; BFGS converges
+too but costs a dense 3N x 3N eigendecomposition per step (see docs/ase.md).
 """
 import numpy as np
-from ase.calculators.calculator import Calculator, all_changes
+from ase.calculators.calculator import (Calculator, PropertyNotImplementedError, all_changes, external_calculators,
+                                        register_calculator_class)
 
-from .checks import finite_points
-from .forces import SpringArrays, compiled_kernel, energy, spring_virials
+from .checks import check_open, check_positive
+from .forces import KernelPass, SpringArrays, spring_virials
 from .jacobian import Linearisation
+from .material import D_RANGE, Material
+from .springs import SpringTable
+from .state import snapshot, system_changes
 
 
 class SpringCollapseError(ValueError):
@@ -21,48 +26,107 @@ class SpringCollapseError(ValueError):
 class MSMCalculator(Calculator):
     """ASE calculator for a mass-spring network.
 
-    Parameters: ``springs`` (SpringTable), the dispersion from ``material`` (a
-    Material) or ``D`` directly; ``volume`` for the stress (default: the cell volume);
-    ``min_length_ratio``: a spring shorter than this fraction of its rest length
-    raises SpringCollapseError.
+    Parameters (kept in ``calc.parameters``, ASE style): ``springs`` (the SpringTable,
+    held by reference; a dict from ``SpringTable.todict()`` is accepted), the dispersion
+    from ``material`` (a Material, or its ``todict()``) or ``D`` directly (exactly one of
+    the two); ``volume`` for the stress (None: the cell volume); ``min_length_ratio``: a
+    spring shorter than this fraction of its rest length raises SpringCollapseError.
+
+    ``calc.set(name=value)`` or assigning ``calc.springs``, ``calc.material``, ``calc.D``,
+    ``calc.volume`` or ``calc.min_length_ratio`` validates the value, drops the results
+    and takes effect at the next call; setting ``material`` clears ``D`` and vice versa,
+    and ``calc.D`` follows the material.  ``todict()`` is what
+    ``MSMCalculator(**calc.todict())`` needs to rebuild the same calculator.
 
     Properties: energy (= free_energy), forces, stress (virial over the volume, ASE
     sign: tension positive, Voigt xx yy zz yz xz xy) and stresses (each spring's
     virial split half to each node, over the same volume, so they sum to stress).
-    Stress work is done only when stress or stresses is asked for.
+    One compiled pass gives energy, forces and stress together (stress whenever a volume
+    is defined); stresses run a per-node variant, on request only.
     """
 
     implemented_properties = ["energy", "free_energy", "forces", "stress", "stresses"]
+    default_parameters = {"material": None, "D": None, "volume": None, "min_length_ratio": 1e-6}
+    discard_results_on_any_change = True
     nolabel = True
+    _pass = None  # the last KernelPass, valid for self.atoms
 
-    def __init__(self, springs, material=None, D=None, volume=None, min_length_ratio=1e-6, **kwargs):
-        super().__init__(**kwargs)
+    def __init__(self, springs: "SpringTable | dict", material: "Material | dict | None" = None,
+                 D: float | None = None, volume: float | None = None, min_length_ratio: float = 1e-6,
+                 **kwargs):
         if (material is None) == (D is None):
             raise ValueError("give exactly one of material= or D=")
-        if D is None:
-            D = material.D
-        D = float(D)
-        if not (-0.5 < D < 1.0):
-            raise ValueError(f"D={D!r} is outside the open interval (-0.5, 1.0)")
-        if volume is not None and not (np.isfinite(volume) and volume > 0):
-            raise ValueError(f"volume={volume!r} must be a finite positive number")
-        self.springs = springs
-        self.material = material
-        self.volume = volume
-        self.min_length_ratio = float(min_length_ratio)
-        if not (0.0 <= self.min_length_ratio < 1.0):
-            raise ValueError(f"min_length_ratio={min_length_ratio!r} must lie in [0, 1)")
-        self.arrays = SpringArrays(springs, D)
+        self._arrays = None
+        super().__init__(springs=springs, material=material, D=D, volume=volume,
+                         min_length_ratio=min_length_ratio, **kwargs)
+
+    def _get_name(self) -> str:
+        return "msm"  # ase.db's calculator column and get_calculator_class("msm")
+
+    def set(self, **kwargs):
+        """Set parameters (validated); any change drops the results.  Returns the changed ones."""
+        if "springs" in kwargs:
+            kwargs["springs"] = _spring_table(kwargs["springs"])
+        if kwargs.get("material") is not None:
+            if kwargs.get("D") is not None:
+                raise ValueError("give exactly one of material= or D=")
+            kwargs["material"] = _material(kwargs["material"])
+            kwargs["D"] = None
+        elif kwargs.get("D") is not None:
+            kwargs["D"] = check_open("D", kwargs["D"], D_RANGE)
+            kwargs["material"] = None
+        if kwargs.get("volume") is not None:
+            kwargs["volume"] = check_positive("volume", kwargs["volume"])
+        if "min_length_ratio" in kwargs:
+            ratio = float(kwargs["min_length_ratio"])
+            if not (0.0 <= ratio < 1.0):
+                raise ValueError(f"min_length_ratio={kwargs['min_length_ratio']!r} must lie in [0, 1)")
+            kwargs["min_length_ratio"] = ratio
+        merged = {**self.parameters, **kwargs}
+        if merged.get("material") is None and merged.get("D") is None:
+            raise ValueError("give exactly one of material= or D=")
+        changed = super().set(**kwargs)
+        if changed:
+            self._arrays = None
+            self._pass = None
+        return changed
+
+    def todict(self, skip_default: bool = True) -> dict:
+        """The parameters as plain values (the spring table as arrays): enough to rebuild."""
+        return super().todict(skip_default=skip_default)
+
+    def __repr__(self) -> str:
+        material = "" if self.material is None else f", material={self.material!r}"
+        volume = "cell" if self.volume is None else f"{self.volume:.6g}"
+        return (f"MSMCalculator({len(self.springs)} springs, {self.springs.n_nodes} nodes, "
+                f"D={self.D:.6g}{material}, volume={volume})")
+
+    springs = property(lambda self: self.parameters["springs"], lambda self, value: self.set(springs=value),
+                       doc="The SpringTable (assigning one resets the results).")
+    material = property(lambda self: self.parameters["material"], lambda self, value: self.set(material=value),
+                        doc="The Material, or None when D was given directly.")
+    volume = property(lambda self: self.parameters["volume"], lambda self, value: self.set(volume=value),
+                      doc="Volume for the stress (None: the cell volume).")
+    min_length_ratio = property(lambda self: self.parameters["min_length_ratio"],
+                                lambda self, value: self.set(min_length_ratio=value),
+                                doc="Shortest allowed spring length, as a fraction of its rest length.")
 
     @property
-    def D(self):
-        return self.arrays.D
+    def D(self) -> float:
+        """The dispersion fraction in use: the material's D, or the D given directly."""
+        material = self.parameters["material"]
+        return float(material.D if material is not None else self.parameters["D"])
 
-    def _positions(self, atoms):
-        positions = finite_points(atoms.positions)
-        if len(positions) != self.springs.n_nodes:
-            raise ValueError(f"atoms has {len(positions)} nodes but the spring table is for {self.springs.n_nodes}")
-        return positions
+    @D.setter
+    def D(self, value: float):
+        self.set(D=value)
+
+    @property
+    def arrays(self) -> SpringArrays:
+        """The kernel's arrays for the current parameters, built on first use after a change."""
+        if self._arrays is None:
+            self._arrays = SpringArrays(self.springs, self.D)
+        return self._arrays
 
     def _volume(self, atoms):
         if self.volume is not None:
@@ -72,41 +136,74 @@ class MSMCalculator(Calculator):
             raise ValueError("stress needs a volume: the atoms' cell is degenerate; set the cell or pass volume=")
         return volume
 
+    def check_state(self, atoms, tol=1e-15):
+        """ASE's check (``ase_msm.state.system_changes``: the same answer, without temporaries)."""
+        return system_changes(self.atoms, atoms, tol, self.ignored_changes)
+
+    def get_property(self, name, atoms=None, allow_calculation=True):
+        """ASE's ``get_property``; the snapshot of ``atoms`` is taken in ``calculate``."""
+        if name not in self.implemented_properties:
+            raise PropertyNotImplementedError(f"{name} property not implemented")
+        changes = [] if atoms is None else self.check_state(atoms)
+        if changes:
+            self.results = {}
+        if name not in self.results:
+            if not allow_calculation:
+                return None
+            self.calculate(self.atoms if atoms is None else atoms, [name], changes)
+        result = self.results[name]
+        return result.copy() if isinstance(result, np.ndarray) else result
+
     def calculate(self, atoms=None, properties=("energy",), system_changes=all_changes):
-        super().calculate(atoms, properties, system_changes)
-        positions = self._positions(self.atoms)
-        forces, S_p, L_p, J_n, n_collapsed = compiled_kernel(positions, self.arrays, self.min_length_ratio)
-        if n_collapsed:
+        """One compiled pass gives energy, forces and (with a volume) stress; ``stresses``
+        asks for the per-node variant.  Results stay valid until the atoms change."""
+        if atoms is not None:
+            self.atoms = snapshot(self.atoms, atoms, [] if self.ignored_changes else system_changes)
+        node_virials = "stresses" in properties
+        last = self._pass
+        if (system_changes or last is None or last.arrays is not self.arrays or last.collapse != self.min_length_ratio
+                or (node_virials and last.node_virials is None)):
+            last = self._evaluate(node_virials)
+        self.results.update(energy=last.energy, free_energy=last.energy, forces=last.forces)
+        volume = self._volume(self.atoms) if "stress" in properties or node_virials else self._volume_or_none()
+        if volume is not None:
+            self.results["stress"] = last.virial / volume
+        if node_virials:
+            self.results["stresses"] = last.node_virials / volume
+
+    def _volume_or_none(self):
+        try:
+            return self._volume(self.atoms)
+        except ValueError:
+            return None
+
+    def _evaluate(self, node_virials):
+        self._pass = None  # no stale pass survives an error below
+        if len(self.atoms) != self.springs.n_nodes:
+            raise ValueError(f"atoms has {len(self.atoms)} nodes but the spring table is for {self.springs.n_nodes}")
+        last = KernelPass(self.atoms.positions, self.arrays, self.min_length_ratio, node_virials)
+        last.check_finite()
+        if last.n_collapsed:
+            L_p = last.L_p
             p = int(np.argmin(L_p / self.arrays.L0_p))
             raise SpringCollapseError(
                 f"spring {p} (nodes {tuple(self.springs.pairs_p2[p].tolist())}) has length {L_p[p]:.3g}, "
                 f"{L_p[p] / self.arrays.L0_p[p]:.3g} of its rest length; below min_length_ratio={self.min_length_ratio}")
-        self._tensions = (positions, S_p, L_p)  # positions belong to self.atoms, the calculator's own copy
-        e = energy(self.arrays, L_p, J_n)
-        self.results.update(energy=e, free_energy=e, forces=forces)
-        if "stress" in properties or "stresses" in properties:
-            virial_p6 = spring_virials(positions, self.arrays, S_p, L_p)
-            volume = self._volume(self.atoms)
-            self.results["stress"] = virial_p6.sum(axis=0) / volume
-            if "stresses" in properties:
-                n = self.springs.n_nodes
-                half = 0.5 * virial_p6 / volume
-                self.results["stresses"] = np.stack(
-                    [np.bincount(self.arrays.a_p, half[:, c], n) + np.bincount(self.arrays.b_p, half[:, c], n)
-                     for c in range(6)], axis=1)
+        self._pass = last
+        return last
 
-    def spring_tensions(self, atoms):
+    def spring_tensions(self, atoms) -> tuple[np.ndarray, np.ndarray]:
         """Scalar spring forces S_p and lengths L_p at ``atoms`` (negative S: the spring pulls)."""
         self.get_property("forces", atoms)
-        return self._tensions[1], self._tensions[2]
+        return self._pass.S_p, self._pass.L_p
 
-    def region_stress(self, atoms, select_p, volume):
+    def region_stress(self, atoms, select_p, volume: float) -> np.ndarray:
         """Virial stress (Voigt, ASE sign) of the springs ``select_p`` over ``volume``."""
         S_p, L_p = self.spring_tensions(atoms)
-        virial_p6 = spring_virials(self._tensions[0], self.arrays, S_p, L_p)
+        virial_p6 = spring_virials(self._pass.positions, self.arrays, S_p, L_p)
         return virial_p6[select_p].sum(axis=0) / float(volume)
 
-    def get_hessian(self, atoms, format="sparse"):
+    def get_hessian(self, atoms, format: str = "sparse"):
         """The force Jacobian H = -df/dx at ``atoms`` (3N x 3N), matscipy's ``get_hessian`` layout.
 
         H[3i + c, 3j + d] = -d f_ic / d x_jd, so f(x + v) ~ f(x) - H v.  Symmetric (the
@@ -118,5 +215,25 @@ class MSMCalculator(Calculator):
         if format not in ("sparse", "dense"):
             raise ValueError(f"format={format!r}; choose 'sparse' or 'dense'")
         S_p, L_p = self.spring_tensions(atoms)
-        H = Linearisation(self._tensions[0], self.arrays, S_p, L_p).hessian()
+        H = Linearisation(self._pass.positions, self.arrays, S_p, L_p).hessian()
         return H if format == "sparse" else H.toarray()
+
+if "msm" not in external_calculators:  # ase.calculators.calculator.get_calculator_class("msm")
+    register_calculator_class("msm", MSMCalculator)
+
+
+def _spring_table(value):
+    if isinstance(value, SpringTable):
+        return value
+    if isinstance(value, dict):
+        return SpringTable.fromdict(value)
+    raise ValueError(f"springs must be a SpringTable (or its todict()), got {type(value).__name__}")
+
+
+def _material(value):
+    if isinstance(value, Material):
+        return value
+    if isinstance(value, dict):
+        return Material(C=value["C"], D=value["D"])
+    raise ValueError(f"material must be a Material (or its todict()), got {type(value).__name__}")
+

@@ -1,9 +1,20 @@
-"""The ``ase-msm`` command line."""
+"""The ``ase-msm`` command line (BLAS pinned to one thread: ``ase_msm.threads``).
+
+Every physical argument is checked at parse time (``ase_msm.cli_args``): a bad value is an
+argparse error (exit code 2, no traceback).  Output files are refused if they exist
+(``--overwrite`` replaces them) and are written under a temporary name, renamed only when
+the run succeeds.  ``--db FILE`` appends one ase.db row per finished state
+(``ase_msm.results``); ``--quiet`` prints nothing but errors.  ``demo``, ``cube``, ``variants``
+and ``young`` are thin wrappers of the scene runner (``ase_msm.scenes.paper``); ``run
+SCENE.toml`` and ``pareto`` come from ``ase_msm.scenes.cli``.
+"""
 import argparse
 import sys
 
+from .cli_args import add_common_options, check_outputs, poisson_ratio, positive_float, quiet, seed, strain
 from .scenes import paper
-from .scenes.cli import add_commands as add_scene_commands, one_blas_thread
+from .scenes.cli import add_commands as add_scene_commands
+from .threads import one_blas_thread
 
 
 def _demo(args):
@@ -22,37 +33,60 @@ def _young(args):
     return paper.young_table(args)
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(prog="ase-msm", description="Disordered mass-spring models (Kot 2021) for ASE")
+def _subcommand(sub, name, help, run, outputs=()):
+    parser = sub.add_parser(name, help=help, description=help, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    add_common_options(parser, outputs=bool(outputs))
+    parser.add_argument("--db", default=None, metavar="FILE",
+                        help="append one ase.db row per finished state (SQLite for .db; see ase_msm.results)")
+    parser.set_defaults(run=run, outputs=("db", *outputs), command_parser=parser)
+    return parser
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``ase-msm`` argument parser (every option validated and documented)."""
+    parser = argparse.ArgumentParser(prog="ase-msm", description="Disordered mass-spring models (Kot 2021) for ASE",
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="expand the paper's cube by 1 %% and relax it (Section 4)")
-    demo.add_argument("--seed", type=int, default=1)
-    demo.add_argument("--fmax", type=float, default=1e-6)
-    demo.add_argument("--output", default="cube.traj")
-    demo.add_argument("--overwrite", action="store_true", help="replace an existing --output file")
-    demo.set_defaults(run=_demo)
-    cube = sub.add_parser("cube", help="the Section 4 cube scene: Hardy sigma_22, eps_22 along (x, 5, 5)")
-    cube.add_argument("--rules", nargs="+", default=["k", "kL"], choices=["k", "kL"])
-    cube.add_argument("--seeds", nargs="+", type=int, default=[1])
-    cube.add_argument("--K", type=float, default=100.0)
-    cube.add_argument("--nu", type=float, default=0.25)
-    cube.add_argument("--strain", type=float, default=0.01)
-    cube.add_argument("--fmax", type=float, default=1e-8)
-    cube.set_defaults(run=_cube)
-    var = sub.add_parser("variants", help="Figures 11-13: k const, kL const, kL-tune, ikL-tune on the cube")
-    var.add_argument("--seeds", nargs="+", type=int, default=[1])
+    demo = _subcommand(sub, "demo", "expand the paper's cube by 1 %% and relax it (Section 4)", _demo, ("output",))
+    demo.add_argument("--seed", type=seed, default=1, help="random seed of the network")
+    demo.add_argument("--fmax", type=positive_float, default=1e-6, help="FIRE force tolerance, eV/Å")
+    demo.add_argument("--output", default="cube.traj", help="trajectory of the scaled and relaxed frames")
+    cube = _subcommand(sub, "cube", "the Section 4 cube scene: Hardy sigma_22, eps_22 along (x, 5, 5)", _cube)
+    cube.add_argument("--rules", nargs="+", default=["k", "kL"], choices=["k", "kL"], help="Eq. 15 stiffness rules")
+    cube.add_argument("--seeds", nargs="+", type=seed, default=[1], help="random seeds of the networks")
+    cube.add_argument("--K", type=positive_float, default=100.0, help="bulk modulus, eV/Å^3")
+    cube.add_argument("--nu", type=poisson_ratio, default=0.25, help="Poisson ratio, in (-1, 0.5)")
+    cube.add_argument("--strain", type=strain, default=0.01, help="uniform expansion (negative: compression)")
+    cube.add_argument("--fmax", type=positive_float, default=1e-8, help="MSMNewton force tolerance, eV/Å")
+    var = _subcommand(sub, "variants", "Figures 11-13: k const, kL const, kL-tune, ikL-tune on the cube",
+                      _variants, ("plot",))
+    var.add_argument("--seeds", nargs="+", type=seed, default=[1], help="random seeds of the networks")
     var.add_argument("--plot", default="variants.png", help="bar plot (needs matplotlib); '' for none")
-    var.set_defaults(run=_variants)
-    young = sub.add_parser("young", help="Section 6: E of a compressed block (Eq. 24); --sweep for Figure 14")
+    young = _subcommand(sub, "young", "Section 6: E of a compressed block (Eq. 24); --sweep for Figure 14",
+                        _young, ("plot",))
     young.add_argument("--sweep", action="store_true", help="E / E_theory against connectivity <S>")
-    young.add_argument("--nu", type=float, default=0.25)
-    young.add_argument("--strain", type=float, default=-0.01)
-    young.add_argument("--seed", type=int, default=1)
+    young.add_argument("--nu", type=poisson_ratio, default=0.25, help="Poisson ratio, in (-1, 0.5)")
+    young.add_argument("--strain", type=strain, default=-0.01, help="strain along x (negative: compression)")
+    young.add_argument("--seed", type=seed, default=1, help="random seed of the network")
     young.add_argument("--plot", default="young_sweep.png", help="with --sweep: plot file ('' for none)")
-    young.set_defaults(run=_young)
-    add_scene_commands(sub)
-    args = parser.parse_args(argv)
-    with one_blas_thread():  # BLAS threads spinning on shared cores stall the numba work
+    add_scene_commands(sub, _subcommand)  # run SCENE.toml, pareto
+    return parser
+
+
+def _version():
+    from . import __version__
+
+    return __version__
+
+
+@one_blas_thread  # every command: BLAS pinned to one thread around the numba work (ase_msm.threads)
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.command == "young" and not args.sweep:
+        args.plot = ""  # only the sweep draws
+    check_outputs(args.command_parser, args, *args.outputs)
+    with quiet(args):
         return args.run(args)
 
 

@@ -183,7 +183,7 @@ def test_cli_run_json_set_outputs_and_plan(tmp_path, capsys, monkeypatch):
     assert main(["run", str(path), "--json", "r.json", "--quiet", "--set", "material.nu=0.4",
                  "--outputs", "kl_score,bulk_stress"]) == 0
     out = capsys.readouterr().out
-    assert "network:" not in out and "bulk_stress" in out
+    assert out == ""  # --quiet: nothing but errors
     data = json.loads((tmp_path / "r.json").read_text())
     assert {"effects", "times", "metrics"} <= set(data) and "total" in data["times"]
     assert set(data["metrics"]) == {"kl_score", "bulk_stress"}
@@ -206,11 +206,12 @@ def test_variant_sweep_tunes_each_variant_once_and_shares_the_network():
     assert scores[2] < 0.1 * scores[1]  # kL-tune balances the forces (Section 5.2)
 
 
-def test_demo_refuses_to_overwrite(tmp_path, monkeypatch):
+def test_demo_refuses_to_overwrite(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "cube.traj").write_bytes(b"keep me")
-    with pytest.raises(SystemExit, match="cube.traj exists"):
+    with pytest.raises(SystemExit) as stop:
         main(["demo"])
+    assert stop.value.code == 2 and "cube.traj exists" in capsys.readouterr().err
     assert (tmp_path / "cube.traj").read_bytes() == b"keep me"
 
 
@@ -231,6 +232,5 @@ def test_spring_forces_sweep_writes_figure3_files(tmp_path, monkeypatch):
     assert len(mid) == metrics[0]["springs"]
     assert np.allclose(mid.arrays["total"], mid.arrays["direct"] + mid.arrays["dispersive"])
     assert metrics[0]["max_abs_dispersive"] > 0 and metrics[1]["max_abs_dispersive"] == 0.0  # D = -3/8, D = 0
-    assert all("atoms" not in r for _, r in results)
     with pytest.raises(FileExistsError, match="small_springs_sweep.png exists"):
         run_sweep(raw, scene_from_dict(raw))

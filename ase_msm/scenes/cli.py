@@ -1,91 +1,95 @@
-"""``ase-msm run SCENE.toml`` and ``ase-msm pareto``: argparse wiring and the printed report."""
+"""``ase-msm run SCENE.toml`` and ``ase-msm pareto``: argparse wiring and the printed report.
+
+``add_commands(sub, subcommand)`` registers both with ``ase_msm.cli``'s ``subcommand``
+factory, which adds ``--quiet``, ``--overwrite`` and ``--db`` and checks the output files
+at parse time (``ase_msm.cli_args``).
+"""
 import contextlib
 import json
-import os
 import sys
 
+from ..cli_args import seed
 from .plan import describe
 
 
-def add_commands(sub):
+def add_commands(sub, subcommand):
     """Register ``run`` and ``pareto`` on the ``ase-msm`` subparsers."""
-    run = sub.add_parser("run", help="run a scene file (TOML): only the effects its outputs need")
+    run = subcommand(sub, "run", "run a scene file (TOML): only the effects its outputs need", run_command,
+                     ("json",))
     run.add_argument("scene", help="scene file, e.g. examples/scenes/cube.toml")
     run.add_argument("--json", metavar="FILE", help="write the report (effects, times, metrics) as JSON")
-    run.add_argument("--outputs", help="comma-separated outputs replacing the scene's list")
+    run.add_argument("--outputs", dest="output_names", help="comma-separated outputs replacing the scene's list")
     run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="override a field by its dotted TOML path, e.g. material.nu=0.4 (repeatable)")
     run.add_argument("--plan", action="store_true", help="print what would be computed and its cost; run nothing")
-    run.add_argument("--quiet", action="store_true", help="no progress lines")
-    run.add_argument("--overwrite", action="store_true", help="replace existing output files")
-    run.set_defaults(run=run_command, subparser=run)
-    pareto = sub.add_parser("pareto", help="what accuracy costs in time: the grid of knobs, Pareto fronts marked")
+    pareto = subcommand(sub, "pareto", "what accuracy costs in time: the grid of knobs, Pareto fronts marked",
+                        pareto_command, ("csv", "plot", "samples"))
     pareto.add_argument("--quick", action="store_true", help="a small grid (about a minute)")
+    pareto.add_argument("--seeds", type=seed, nargs="+", help="the seeds (default: 1 2; with --quick: 1)")
     pareto.add_argument("--csv", metavar="FILE", help="write the rows as CSV")
     pareto.add_argument("--plot", metavar="FILE", help="plot each measure against time, fronts drawn (PNG)")
-    pareto.add_argument("--seeds", type=int, nargs="+", help="the seeds (default: 1 2; --quick: 1)")
-    pareto.add_argument("--samples", metavar="FILE", help="append one JSON line per scene run as it finishes")
+    pareto.add_argument("--samples", metavar="FILE", help="write one JSON line per scene run as it finishes")
     pareto.add_argument("--from-samples", metavar="FILE", help="build the table from a samples file; run nothing")
-    pareto.add_argument("--quiet", action="store_true", help="no progress lines")
-    pareto.add_argument("--overwrite", action="store_true", help="replace existing --csv / --plot files")
-    pareto.set_defaults(run=pareto_command, subparser=pareto)
 
 
-def one_blas_thread():
-    """A context pinning BLAS to one thread (its spinning threads stall numba work on shared cores)."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover
-        return contextlib.nullcontext()
-    return threadpool_limits(1, user_api="blas")
+def write_state(db, report):
+    """One ase.db row (``ase_msm.results``) for a scene report's final state."""
+    from ..results import write_row
 
-
-def _refuse_existing(parser, path, overwrite, option):
-    if path and os.path.exists(path) and not overwrite:
-        parser.error(f"{option} {path} exists; pass --overwrite or choose another name")
+    state, scene = report["state"], report["scene"]
+    write_row(db, state["network"], state["springs"], state["atoms"], material=state["material"], scene=scene,
+              variant=report.get("variant"), seed=report.get("seed"),
+              metrics=dict(report["metrics"], **report.get("relaxation", {}),
+                           times={k.replace(" ", "_").replace("-", "_"): v for k, v in report["times"].items()}))
 
 
 def run_command(args):
     from .run import run_scene
-    from .spec import SceneError, load_scene
+    from .spec import SceneError, load_scene, sweep_points
     from .sweep import run_sweep
 
-    parser = args.subparser
-    outputs = None if args.outputs is None else [o.strip() for o in args.outputs.split(",") if o.strip()]
+    parser = args.command_parser
+    names = args.output_names
+    outputs = None if names is None else [o.strip() for o in names.split(",") if o.strip()]
     try:
         raw, scene = load_scene(args.scene, args.set, outputs)
-    except SceneError as error:
-        parser.error(str(error))
-    _refuse_existing(parser, args.json, args.overwrite, "--json")
-    if args.plan:
-        from .spec import sweep_points
-
-        points = sweep_points(raw, scene, args.scene)
-        print(f"{len(points)} scene(s)" + (f" over the sweep {list(scene.sweep)}" if scene.sweep else ""))
-        for _, sub in points[:3]:
-            print(describe(sub))
-        if len(points) > 3:
-            print(f"... and {len(points) - 3} more like these (a sweep shares networks, tables and tunings)")
-        return 0
-    log = None if args.quiet else sys.stdout
-    try:
+        if args.plan:
+            points = sweep_points(raw, scene, args.scene)
+            print(f"{len(points)} scene(s)" + (f" over the sweep {list(scene.sweep)}" if scene.sweep else ""))
+            for _, sub in points[:3]:
+                print(describe(sub))
+            if len(points) > 3:
+                print(f"... and {len(points) - 3} more like these (a sweep shares networks, tables and tunings)")
+            return 0
+        log = None if args.quiet else sys.stdout
         if scene.sweep:
             results = run_sweep(raw, scene, args.scene, log, args.overwrite)
         else:
             results = [({}, run_scene(scene, log, overwrite=args.overwrite))]
-    except FileExistsError as error:
+    except (SceneError, FileExistsError) as error:
         parser.error(str(error))
     for point, report in results:
         print(format_report(report, point))
+        if args.db and "state" in report:
+            write_state(args.db, dict(report, variant=scene_of(raw, point, "stiffness.variant"),
+                                      seed=scene_of(raw, point, "network.seed")))
     if args.json:
         from ..files import write_atomically
 
-        plain = [{k: v for k, v in r.items() if k != "atoms"} for _, r in results]
+        plain = [{k: v for k, v in r.items() if k != "state"} for _, r in results]
         data = plain[0] if not scene.sweep else [dict(point=p, **r) for (p, _), r in zip(results, plain)]
         write_atomically(args.json, lambda handle: json.dump(data, handle, indent=1, default=float),
                          overwrite=args.overwrite)
         print(f"wrote {args.json}")
     return 0 if all(r.get("relaxation", {}).get("converged", True) and "failed" not in r for _, r in results) else 1
+
+
+def scene_of(raw, point, key):
+    """A dotted key's value at a sweep point (the point's, else the file's, else None)."""
+    if key in point:
+        return point[key]
+    section, name = key.split(".")
+    return raw.get(section, {}).get(name)
 
 
 def format_report(report, point=None):
@@ -115,9 +119,7 @@ def format_report(report, point=None):
 def pareto_command(args):
     from .pareto import format_table, pareto_rows, plot_pareto, rows_from_samples, write_csv
 
-    parser = args.subparser
-    _refuse_existing(parser, args.csv, args.overwrite, "--csv")
-    _refuse_existing(parser, args.plot, args.overwrite, "--plot")
+    parser = args.command_parser
     if args.from_samples:
         try:
             with open(args.from_samples) as handle:
@@ -127,10 +129,10 @@ def pareto_command(args):
         if not rows:
             parser.error(f"--from-samples {args.from_samples}: no setting has both a cube and a block sample")
     else:
-        _refuse_existing(parser, args.samples, False, "--samples")
-        with open(args.samples, "x") if args.samples else contextlib.nullcontext() as samples:
+        on_report = None if not args.db else lambda report: write_state(args.db, report)
+        with open(args.samples, "w") if args.samples else contextlib.nullcontext() as samples:
             rows = pareto_rows(quick=args.quick, logfile=None if args.quiet else sys.stdout, samples_file=samples,
-                               grid=dict(seeds=tuple(args.seeds)) if args.seeds else None)
+                               grid=dict(seeds=tuple(args.seeds)) if args.seeds else None, on_report=on_report)
     print(format_table(rows))
     if args.csv:
         write_csv(rows, args.csv, args.overwrite)

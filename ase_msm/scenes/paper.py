@@ -50,17 +50,27 @@ def _swept(scene, sweep):
     return raw, scene_from_dict(raw)
 
 
+def demo_scene(seed=1, fmax=1e-6, prefix="cube"):
+    """``ase-msm demo``: the paper cube, k const, 1 % expansion, FIRE; bulk stress and trajectory."""
+    return scene_from_dict(dict(name="demo", outputs=["bulk_stress", "trajectory"], files=dict(prefix=prefix),
+                                network=dict(seed=seed), solver=dict(name="fire", fmax=fmax, max_steps=100_000)))
+
+
+def _db_row(args, report, variant, seed):
+    if getattr(args, "db", None):
+        from .cli import write_state
+
+        write_state(args.db, dict(report, variant=variant, seed=seed))
+
+
 def demo(args):
     prefix, ext = os.path.splitext(args.output)
     if ext != ".traj":
-        sys.exit(f"ase-msm: --output {args.output} must end in .traj")
-    if os.path.exists(args.output) and not args.overwrite:
-        sys.exit(f"ase-msm: {args.output} exists; pass --overwrite or choose --output")
-    scene = scene_from_dict(dict(name="demo", outputs=["bulk_stress", "trajectory"], files=dict(prefix=prefix),
-                                 network=dict(seed=args.seed), solver=dict(name="fire", fmax=args.fmax,
-                                                                           max_steps=100_000)))
+        args.command_parser.error(f"--output {args.output} must end in .traj")
     print(f"paper cube 10 x 10 x 10, minL 0.46, maxL 0.885, seed {args.seed}")
-    report = run_scene(scene, logfile=None if getattr(args, "quiet", False) else sys.stdout, overwrite=True)
+    report = run_scene(demo_scene(args.seed, args.fmax, prefix), logfile=None if args.quiet else sys.stdout,
+                       overwrite=args.overwrite)
+    _db_row(args, report, "k const", args.seed)
     net, bulk, relax = report["network"], report["metrics"]["bulk_stress"], report["relaxation"]
     print(f"nodes {net['nodes']}  springs {net['springs']}  springs per inner node {net['S']:.2f}")
     print(f"mean diagonal bulk virial stress: scaled {bulk['mean_diagonal_scaled']:.4f}  "
@@ -81,6 +91,7 @@ def cube_table(args):
             scene = cube(seed, f"{rule} const", args.K, args.nu, args.strain, args.fmax,
                          outputs=("kl_score", "hardy_line", "strain_line"))
             report = run_scene(scene)
+            _db_row(args, report, f"{rule} const", seed)
             rows.append([metric(report, path) for path, _ in CUBE_COLUMNS])
             print(f"{rule:>4} {seed:4d} " + " ".join(f"{v:8.4f}" for v in rows[-1])
                   + f" {report['times']['relax']:7.2f}")
@@ -98,8 +109,6 @@ def _tuning_time(report):
 
 
 def variants_table(args):
-    if args.plot and os.path.exists(args.plot):
-        sys.exit(f"ase-msm: {args.plot} exists; remove it or choose --plot")
     print("Figures 11-13: the cube scene for the four variants (K=100, nu=0.25, 1 % expansion)")
     print(f"{'variant':>9} {'seed':>4} {'S_kL':>8} " + " ".join(f"{m[1][:13]:>13}" for m in VARIANT_METRICS)
           + f" {'t_tune s':>8} {'t_relax s':>9}")
@@ -110,6 +119,7 @@ def variants_table(args):
         reports = {point["stiffness.variant"]: r for point, r in run_sweep(raw, scene)}
         by_seed.append(reports)
         for name, r in reports.items():
+            _db_row(args, r, name, seed)
             print(f"{name:>9} {seed:4d} {metric(r, ('kl_score', 'S_kL')):8.5f} "
                   + " ".join(f"{metric(r, m[0]):13.5f}" for m in VARIANT_METRICS)
                   + f" {_tuning_time(r):8.3f} {r['times']['relax']:9.2f}")
@@ -119,7 +129,7 @@ def variants_table(args):
             print(f"{name:>9} mean {'':8} " + " ".join(f"{v:13.5f}" for v in values.mean(0)))
     print("paper: kL const Dt_eps 0.0023, Dr_sigma 0.4, Dt_sigma 0.17; ikL-tune Delta sigma 0.067")
     if args.plot:
-        plot_variants(by_seed, args.plot)
+        plot_variants(by_seed, args.plot, args.overwrite)
         print(f"wrote {args.plot}")
     return 0
 
@@ -139,6 +149,7 @@ def young_table(args):
         print(f"Network({net['nodes']} nodes, {net['springs']} springs, {net['S']:.2f} springs per inner node)")
         print(f"{'variant':>9} {'E Eq.24':>8} {'E/E_th':>7} {'F/A E/E_th':>10} {'t s':>6}")
         for point, r in results:
+            _db_row(args, r, point["stiffness.variant"], args.seed)
             y = r["metrics"]["young"]
             print(f"{point['stiffness.variant']:>9} {y['E']:8.2f} {y['E_ratio']:7.4f} {y['E_plain_ratio']:10.4f} "
                   f"{_tuning_time(r) + r['times']['relax']:6.2f}")
@@ -150,13 +161,14 @@ def young_table(args):
         if "failed" in r:
             print(f"{cutoff:6.3f} {'':>6} {name:>9}  failed: {r['failed'][:90]}")
             continue
+        _db_row(args, r, name, args.seed)
         y, S = r["metrics"]["young"], r["network"]["S"]
         rows.append(dict(S=S, variant=name, ratio=y["E_ratio"]))
         print(f"{cutoff:6.3f} {S:6.2f} {name:>9} {y['E_ratio']:7.4f} {y['E_plain_ratio']:7.4f} "
               f"{_tuning_time(r) + r['times']['relax']:6.2f}" + ("" if r["relaxation"]["converged"] else
                                                                  "  not converged"))
     if args.plot:
-        plot_sweep(rows, args.plot)
+        plot_sweep(rows, args.plot, args.overwrite)
         print(f"wrote {args.plot}")
     return 0
 
@@ -170,7 +182,7 @@ def _pyplot():
     return plt
 
 
-def plot_variants(reports_by_seed, path):
+def plot_variants(reports_by_seed, path, overwrite=False):
     """Bar plot of the VARIANT_METRICS per variant (mean and spread over seeds) to a new ``path``."""
     from ..files import write_atomically
 
@@ -183,11 +195,11 @@ def plot_variants(reports_by_seed, path):
         ax.set_title(label)
         ax.tick_params(axis="x", labelrotation=20)
     fig.tight_layout()
-    write_atomically(path, lambda handle: fig.savefig(handle, dpi=120, format="png"), binary=True)
+    write_atomically(path, lambda handle: fig.savefig(handle, dpi=120, format="png"), overwrite, binary=True)
     plt.close(fig)
 
 
-def plot_sweep(rows, path):
+def plot_sweep(rows, path, overwrite=False):
     """Figure 14: E / E_theory against <S>, one line per variant, to a new file ``path``."""
     from ..files import write_atomically
 
@@ -201,5 +213,5 @@ def plot_sweep(rows, path):
     ax.set_ylabel("E / E_theory (Eq. 24)")
     ax.legend()
     fig.tight_layout()
-    write_atomically(path, lambda handle: fig.savefig(handle, dpi=120, format="png"), binary=True)
+    write_atomically(path, lambda handle: fig.savefig(handle, dpi=120, format="png"), overwrite, binary=True)
     plt.close(fig)

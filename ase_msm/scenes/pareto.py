@@ -14,6 +14,7 @@ import time
 import numpy as np
 
 from ..solve import ConvergenceError
+from ..threads import one_blas_thread
 from .run import run_scene
 from .spec import VARIANTS, scene_from_dict
 
@@ -64,12 +65,14 @@ def _value(report, where):
     return where(report) if callable(where) else report["metrics"][where[0]][where[1]]
 
 
-def pareto_rows(quick=False, logfile=None, grid=None, samples_file=None):
+@one_blas_thread  # BLAS pinned to one thread around the numba work (ase_msm.threads)
+def pareto_rows(quick=False, logfile=None, grid=None, samples_file=None, on_report=None):
     """The grid's rows (``grid`` overrides keys of FULL / QUICK / BOXES): knobs, then
     ``<measure>``/``<measure>_sd`` and ``t_<kind>_<stage>`` (mean and spread over seeds),
     ``t_cube``, ``t_block``, ``t_total`` and ``front`` (the measures for which the row is
     Pareto-optimal against its scene's time).  ``samples_file``: an open text file that gets
-    one JSON line per scene run as it finishes (``rows_from_samples`` reads them back)."""
+    one JSON line per scene run as it finishes (``rows_from_samples`` reads them back);
+    ``on_report(report)`` sees every scene's report (e.g. to write a database row)."""
     grid = {**BOXES, **(QUICK if quick else FULL), **(grid or {})}
     samples = []
     t0 = time.perf_counter()
@@ -86,6 +89,8 @@ def pareto_rows(quick=False, logfile=None, grid=None, samples_file=None):
                     if logfile is not None:
                         logfile.write(f"pareto: {scene.name}: failed: {error}\n")
                     continue
+                if on_report is not None:
+                    on_report(report)
                 sample = _sample(report, kind, seed, [variant, cutoff, radius, solver, fmax, nu])
                 samples.append(sample)
                 if samples_file is not None:

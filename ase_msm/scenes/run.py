@@ -2,7 +2,8 @@
 
 A report holds ``effects`` (the names of the computations that ran, in order), ``times``
 (seconds per effect and ``total``), ``metrics`` (keyed by output name), ``cached`` (the
-seconds of effects a sweep's cache supplied instead), ``counts`` and ``files``.
+seconds of effects a sweep's cache supplied instead), ``counts``, ``files`` and ``state`` (the
+network, table, final atoms and material: Python objects, left out of the JSON).
 """
 import json
 import time
@@ -17,6 +18,7 @@ from ..hardy import HardyProbes, default_radius, node_probes
 from ..loads import expand, uniaxial_atoms
 from ..network import Network, cubic_lattice_network, random_network
 from ..solve import MSMNewton, curvature_scale
+from ..threads import one_blas_thread
 from ..tuning import ikl_tune, kl_tune
 from . import files as scene_files
 from .plan import STRESS_OUTPUTS
@@ -112,6 +114,7 @@ def relax(atoms, solver):
                 fmax=float(np.max(np.linalg.norm(forces, axis=1))) if len(forces) else 0.0)
 
 
+@one_blas_thread  # BLAS pinned to one thread around the numba work (ase_msm.threads)
 def run_scene(scene, logfile=None, cache=None, overwrite=False):
     """Run ``scene`` (a spec.Scene); returns the report dict (module docstring)."""
     outputs = set(scene.outputs)
@@ -134,9 +137,12 @@ def run_scene(scene, logfile=None, cache=None, overwrite=False):
                                 S_kL=tuning.s_kl[-1])
     if "kl_score" in outputs:
         metrics["kl_score"] = dict(S_kL=run.effect("kl_score", lambda: measures.kl_score(network, springs)))
+    atoms = network.atoms
     if outputs - {"kl_score"}:
-        _mechanics(run, scene, network, springs, material, paths, overwrite, net_key,
-                   _key(table_key, scene.stiffness))
+        atoms = _mechanics(run, scene, network, springs, material, paths, overwrite, net_key,
+                           _key(table_key, scene.stiffness))
+    # the final state, for a database row or a sweep's Figure 3 (not written to the JSON)
+    report["state"] = dict(network=network, springs=springs, atoms=atoms, material=material)
     report["times"]["total"] = time.perf_counter() - t_start
     report["counts"] = dict(report["counts"])
     return report
@@ -206,12 +212,12 @@ def _mechanics(run, scene, network, springs, material, paths, overwrite, net_key
     if "spring_forces" in outputs:
         metrics["spring_forces"] = run.effect("spring_forces", lambda: scene_files.spring_forces(
             atoms, scene.files.slab, paths["spring_forces"], overwrite))
-        run.report["atoms"] = atoms  # a sweep draws all its points into one Figure 3 (not in the JSON)
     if "trajectory" in outputs:
         metrics["trajectory"] = run.effect("trajectory", lambda: scene_files.write_trajectory(
             paths["trajectory"], scaled_frame, scene_files.frame(atoms, "stress" in scaled_frame.calc.results),
             overwrite=overwrite))
     run.report["files"] = dict(paths)
+    return atoms
 
 
 def _profile(probes, scaled, relaxed, theory, axis):

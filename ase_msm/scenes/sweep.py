@@ -27,7 +27,7 @@ def run_sweep(raw, scene, source="<scene>", logfile=None, overwrite=False, cache
         except ConvergenceError as error:
             report = dict(scene=sub.name, failed=str(error), effects=[], times={}, metrics={})
         results.append((point, report))
-    drawn = [(point, r.pop("atoms")) for point, r in results if "atoms" in r]
+    drawn = [(point, r["state"]["atoms"]) for point, r in results if "spring_forces" in r["metrics"]]
     if len(drawn) > 1:
         path = together
         labels = [", ".join(f"{k.split('.')[-1]} = {v}" for k, v in point.items()) for point, _ in drawn]
