@@ -234,3 +234,20 @@ def test_spring_forces_sweep_writes_figure3_files(tmp_path, monkeypatch):
     assert metrics[0]["max_abs_dispersive"] > 0 and metrics[1]["max_abs_dispersive"] == 0.0  # D = -3/8, D = 0
     with pytest.raises(FileExistsError, match="small_springs_sweep.png exists"):
         run_sweep(raw, scene_from_dict(raw))
+
+
+def test_lattice_and_saved_networks(tmp_path):
+    """The three network kinds; a saved network is the same network (same S_kL to the last digit)."""
+    net = random_network(box=(5.0, 5.0, 5.0), seed=3)
+    net.save(tmp_path / "n.npz")
+    built = run_scene(scene_from_dict(dict(outputs=["kl_score"], network=dict(box=[5.0, 5.0, 5.0], seed=3))))
+    saved = dict(kind="file", path=str(tmp_path / "n.npz"))
+    loaded = run_scene(scene_from_dict(dict(outputs=["kl_score"], network=saved)))
+    assert loaded["metrics"] == built["metrics"] and loaded["network"] == built["network"]
+    lattice = run_scene(scene_from_dict(dict(outputs=["bulk_stress"], network=dict(kind="lattice", shape=[5, 5, 5],
+                                                                                   spacing=0.5))))
+    assert lattice["network"]["nodes"] == 125
+    assert lattice["metrics"]["bulk_stress"]["mean_diagonal_scaled"] == pytest.approx(
+        lattice["metrics"]["bulk_stress"]["theory"], rel=1e-10)  # the lattice is exact (README: Stress)
+    with pytest.raises(SceneError, match="network.path"):
+        scene_from_dict(dict(network=dict(kind="file")))
