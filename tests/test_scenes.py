@@ -87,7 +87,9 @@ def test_cli_errors_are_argparse_errors(tmp_path, capsys):
     for argv, message in ([["--outputs", "bulk_stres"], "the vocabulary is"],
                           [["--set", "load.kind=expand"], "outputs \\['young'\\] need load.kind = 'uniaxial'"],
                           [["--set", "stiffness.variant=kL-tune", "--set", "stiffness.options.updte=1"],
-                           "allowed: eps, clamp"]):
+                           "allowed: eps, clamp"],
+                          [["--outputs", "kl_score", "--set", "stiffness.variant=kL-tune",
+                            "--set", "stiffness.options.clamp=2"], "clamp=2 must lie in (0, 1)"]):
         with pytest.raises(SystemExit) as exit_:
             main(["run", str(path), *argv])
         assert exit_.value.code == 2

@@ -22,7 +22,7 @@ from ..threads import one_blas_thread
 from ..tuning import ikl_tune, kl_tune
 from . import files as scene_files
 from .plan import STRESS_OUTPUTS
-from .spec import material_of
+from .spec import SceneError, material_of
 
 COUNTS = Counter()  # process-wide: networks, tables, tunings, relaxations and bond matrices built
 
@@ -88,7 +88,10 @@ def build_table(network, material, stiffness):
 def tune(network, springs, material, stiffness):
     """Only the scene's own variant is tuned (from kL const, the paper's start)."""
     method = kl_tune if stiffness.variant == "kL-tune" else ikl_tune
-    return method(network, springs, material, **stiffness.options)
+    try:
+        return method(network, springs, material, **stiffness.options)
+    except ValueError as error:  # an option's value the tuning refuses: the scene is at fault
+        raise SceneError(f"stiffness.options = {stiffness.options!r}: {error}") from error
 
 
 def line_points(network, radius, count=61, axis=0, through=None):
