@@ -253,3 +253,15 @@ def test_lattice_and_saved_networks(tmp_path):
         lattice["metrics"]["bulk_stress"]["theory"], rel=1e-10)  # the lattice is exact (README: Stress)
     with pytest.raises(SceneError, match="network.path"):
         scene_from_dict(dict(network=dict(kind="file")))
+
+
+def test_run_db_writes_one_row_per_sweep_point(tmp_path, monkeypatch):
+    from ase.db import connect
+
+    monkeypatch.chdir(tmp_path)
+    path = tmp_path / "s.toml"
+    path.write_text(small(outputs=["bulk_stress"], sweep={"stiffness.variant": ["k const", "kL const"]}).to_toml())
+    assert main(["run", str(path), "--quiet", "--db", "r.db"]) == 0
+    rows = list(connect("r.db").select())
+    assert [(r.variant, r.seed) for r in rows] == [("k const", 5), ("kL const", 5)]
+    assert all(r.converged and 0.8 < r.bulk_stress_ratio < 1.0 and r.times_relax > 0 for r in rows)
