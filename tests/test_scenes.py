@@ -265,3 +265,18 @@ def test_run_db_writes_one_row_per_sweep_point(tmp_path, monkeypatch):
     rows = list(connect("r.db").select())
     assert [(r.variant, r.seed) for r in rows] == [("k const", 5), ("kL const", 5)]
     assert all(r.converged and 0.8 < r.bulk_stress_ratio < 1.0 and r.times_relax > 0 for r in rows)
+
+
+@pytest.mark.parametrize("name, box", [("cube", [5.0, 5.0, 5.0]), ("block", [10.0, 4.0, 4.0]),
+                                       ("variants", [5.0, 5.0, 5.0])])
+def test_example_scenes_run_on_a_small_network(name, box, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    from ase_msm.scenes import run_sweep
+
+    path = os.path.join(os.path.dirname(EXAMPLES[0]), f"{name}.toml")
+    raw, scene = load_scene(path, sets=[f"network.box={box}"])
+    results = run_sweep(raw, scene, path)
+    for (_, sub), (_, report) in zip(sweep_points(raw, scene), results):
+        assert report["effects"] == [e for e in effects(sub) if e not in report["cached"]]  # the plan, ran
+        assert set(report["metrics"]) == set(scene.outputs)
+        assert report.get("relaxation", {}).get("converged", True)
