@@ -72,6 +72,7 @@ def test_example_scenes_load_and_plan(path):
     ("network", dict(cutoff=-1.0), "network.cutoff = -1.0: must be > 0"),
     ("material", dict(nu=0.5), "material.nu = 0.5"),
     ("solver", dict(max_steps=1.5), "solver.max_steps = 1.5: must be an integer"),
+    ("hardy", dict(through=[1.0, 2.0]), "hardy.through = \\[1.0, 2.0\\]: must be \\[\\] or a point"),
 ])
 def test_bad_scene_names_file_key_and_allowed(tmp_path, key, value, message):
     path = tmp_path / "bad.toml"
@@ -94,6 +95,13 @@ def test_cli_errors_are_argparse_errors(tmp_path, capsys):
             main(["run", str(path), *argv])
         assert exit_.value.code == 2
         assert message.replace("\\", "") in capsys.readouterr().err
+
+
+def test_the_line_moves_with_hardy_through():
+    report = run_scene(small(outputs=["strain_line"], hardy=dict(points=5, axis=2, through=[2.0, 4.0, 0.0])))
+    line = report["metrics"]["strain_line"]
+    assert line["x"][0] == pytest.approx(0.885 + line["radius"]) and line["x"][-1] == pytest.approx(
+        6.0 - 0.885 - line["radius"])  # along z, one probe radius and a cutoff clear of the faces
 
 
 def test_plan_follows_the_outputs():

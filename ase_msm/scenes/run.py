@@ -157,7 +157,7 @@ def _mechanics(run, scene, network, springs, material, paths, overwrite, net_key
     if outputs & {"hardy_line", "strain_line"}:
         h = scene.hardy
         radius = h.radius * float(np.mean(springs.rest_length_p))
-        probes = run.effect("bonds line", lambda: HardyProbes(line_points(network, radius, h.points, h.axis),
+        probes = run.effect("bonds line", lambda: HardyProbes(line_points(network, radius, h.points, h.axis, h.through or None),
                                                               network.positions, springs.pairs_p2, radius),
                             key=_key(net_key, h), count="bond_matrix")
 

@@ -71,6 +71,7 @@ class HardySpec:
     radius: float = 1.5  # in units of the mean spring length <L>
     points: int = 61
     axis: int = 0
+    through: list = field(default_factory=list)  # a point of the line; empty: the box centre
     component: int = 1
 
 
@@ -132,10 +133,12 @@ def _check_value(source, key, value, default):
             _fail(source, key, value, "must be > 0")
         return type(default)(value)
     if isinstance(default, list):
-        if not (isinstance(value, list) and len(value) == 3 and all(isinstance(v, (int, float)) and v > 0
-                                                                  for v in value)):
-            _fail(source, key, value, "must be a list of three positive numbers")
-        return [type(default[0])(v) for v in value]
+        kind = type(default[0]) if default else float
+        if not (isinstance(value, list) and len(value) in (3, len(default)) and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and (v > 0 or not default) for v in value)):
+            _fail(source, key, value, "must be a list of three positive numbers" if default else
+                  "must be [] or a point [x, y, z]")
+        return [kind(v) for v in value]
     if isinstance(default, dict):
         if not isinstance(value, dict):
             _fail(source, key, value, "must be a table")
