@@ -4,7 +4,10 @@ mean and spread over seeds, and the Pareto-optimal rows of each measure against 
 Each row is one setting (variant, cutoff, probe radius, solver and tolerance, nu); the
 cube measures are set against the cube scene's time, the block measures against the
 block scene's, and ``t_total`` is their sum.  A stage's time counts in every row that
-uses it, even when a sweep's cache shared it between rows (``report['cached']``).
+uses it, even when a sweep's cache shared it between rows (``report['cached']``).  Times are
+the process's CPU seconds (numba is serial and BLAS pinned to one thread, so on a quiet
+machine they equal the wall time; on a shared one they are not inflated by the others' load);
+the samples keep the wall seconds too.
 """
 import csv
 import itertools
@@ -49,10 +52,14 @@ def _scene(kind, box, seed, variant, cutoff, radius, solver, fmax, nu):
         solver=dict(name=solver, fmax=fmax, max_steps=1000)))
 
 
-def _stage_times(report):
+def _stage_times(report, clock="cpu"):
     """Seconds per stage, the cache's shares included: network, tuning (table and tuning),
-    relax (load and relaxation), hardy (bond matrix and line profiles), measure (the rest)."""
-    cost = {**report["cached"], **{k: v for k, v in report["times"].items() if k != "total"}}
+    relax (load and relaxation), hardy (bond matrix and line profiles), measure (the rest).
+    ``clock``: 'cpu' (the process's CPU time: what the run costs, whatever else the machine
+    runs) or 'wall'."""
+    times, cached = (report["cpu_times"], report["cached_cpu"]) if clock == "cpu" else (report["times"],
+                                                                                     report["cached"])
+    cost = {**cached, **{k: v for k, v in times.items() if k != "total"}}
     out = dict.fromkeys(STAGES, 0.0)
     for name, seconds in cost.items():
         stage = ("network" if name == "network" else "tuning" if name == "stiffness" or name.startswith("tuning")
@@ -106,7 +113,8 @@ def pareto_rows(quick=False, logfile=None, grid=None, samples_file=None, on_repo
 def _sample(report, kind, seed, knobs):
     """One scene run, reduced to its knobs, measures and stage times."""
     values = {name: float(_value(report, where)) for name, k, where, _ in MEASURES if k == kind}
-    return dict(kind=kind, seed=seed, knobs=knobs, values=values, stages=_stage_times(report))
+    return dict(kind=kind, seed=seed, knobs=knobs, values=values, stages=_stage_times(report),
+                wall=_stage_times(report, "wall"))
 
 
 def rows_from_samples(samples, radii=None):

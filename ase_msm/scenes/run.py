@@ -1,8 +1,9 @@
 """Run a scene: only the planned effects, each timed and logged, into a report dict.
 
 A report holds ``effects`` (the names of the computations that ran, in order), ``times``
-(seconds per effect and ``total``), ``metrics`` (keyed by output name), ``cached`` (the
-seconds of effects a sweep's cache supplied instead), ``counts``, ``files`` and ``state`` (the
+(wall seconds per effect and ``total``), ``cpu_times`` (this process's CPU seconds, the
+measure that a shared machine's load does not inflate), ``metrics`` (keyed by output name),
+``cached`` / ``cached_cpu`` (the seconds of effects a sweep's cache supplied instead), ``counts``, ``files`` and ``state`` (the
 network, table, final atoms and material: Python objects, left out of the JSON).
 """
 import json
@@ -43,28 +44,29 @@ class Runner:
     def __init__(self, scene, logfile=None, cache=None):
         self.scene, self.log = scene, _Log(scene.name, logfile)
         self.cache = {} if cache is None else cache
-        self.report = dict(scene=scene.name, effects=[], times={}, metrics={}, cached={}, counts=Counter(),
+        self.report = dict(scene=scene.name, effects=[], times={}, cpu_times={}, metrics={}, cached={},
+                           cached_cpu={}, counts=Counter(),
                            files={})
 
     def effect(self, name, fn, key=None, count=None):
         """fn() as effect ``name``; with a ``key`` a sweep's earlier result is reused;
         ``count`` names the counter that a computed (not reused) result increments."""
         if key is not None and key in self.cache:
-            value, seconds = self.cache[key]
-            self.report["cached"][name] = seconds
+            value, seconds, cpu = self.cache[key]
+            self.report["cached"][name], self.report["cached_cpu"][name] = seconds, cpu
             self.log(f"{name:<22} cached")
             return value
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         value = fn()
-        seconds = time.perf_counter() - t0
+        seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
         self.report["effects"].append(name)
-        self.report["times"][name] = seconds
+        self.report["times"][name], self.report["cpu_times"][name] = seconds, cpu
         self.log(f"{name:<22} {seconds:8.3f} s")
         if count is not None:
             COUNTS[count] += 1
             self.report["counts"][count] += 1
         if key is not None:
-            self.cache[key] = (value, seconds)
+            self.cache[key] = (value, seconds, cpu)
         return value
 
 
