@@ -229,10 +229,10 @@ def plot_pareto(rows, path, overwrite=False):
                        label=variant, alpha=0.7)
         front = sorted((r for r in rows if name in r["front"]), key=lambda r: r[f"t_{kind}"])
         ax.step([r[f"t_{kind}"] for r in front], [max(error(r[name]), 1e-16) for r in front], "k-", where="post",
-                lw=1)
+                lw=1, marker="o", mfc="none", ms=7, label="Pareto front")
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.set_xlabel(f"{kind} scene time (s)")
+        ax.set_xlabel(f"{kind} scene CPU time (s)")
         ax.set_ylabel(name if error is abs else f"|{name} - 1|")
     axes.flat[0].legend(fontsize=8)
     fig.tight_layout()
