@@ -18,7 +18,8 @@ def add_commands(sub, subcommand):
                      ("json",))
     run.add_argument("scene", help="scene file, e.g. examples/scenes/cube.toml")
     run.add_argument("--json", metavar="FILE", help="write the report (effects, times, metrics) as JSON")
-    run.add_argument("--outputs", dest="output_names", metavar="A,B,...", help="comma-separated outputs replacing the scene's list")
+    run.add_argument("--outputs", dest="output_names", metavar="A,B,...",
+                     help="comma-separated outputs replacing the scene's list")
     run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="override a field by its dotted TOML path, e.g. material.nu=0.4 (repeatable)")
     run.add_argument("--plan", action="store_true", help="print what would be computed and its cost; run nothing")
