@@ -3,8 +3,9 @@
 A report holds ``effects`` (the names of the computations that ran, in order), ``times``
 (wall seconds per effect and ``total``), ``cpu_times`` (this process's CPU seconds, the
 measure that a shared machine's load does not inflate), ``metrics`` (keyed by output name),
-``cached`` / ``cached_cpu`` (the seconds of effects a sweep's cache supplied instead), ``counts``, ``files`` and ``state`` (the
-network, table, final atoms and material: Python objects, left out of the JSON).
+``cached`` / ``cached_cpu`` (the seconds of effects a sweep's cache supplied instead),
+``counts``, ``files`` and ``state`` (the network, table, final atoms and material: Python
+objects, left out of the JSON).
 """
 import json
 import time
@@ -159,8 +160,8 @@ def _mechanics(run, scene, network, springs, material, paths, overwrite, net_key
     if outputs & {"hardy_line", "strain_line"}:
         h = scene.hardy
         radius = h.radius * float(np.mean(springs.rest_length_p))
-        probes = run.effect("bonds line", lambda: HardyProbes(line_points(network, radius, h.points, h.axis, h.through or None),
-                                                              network.positions, springs.pairs_p2, radius),
+        points = line_points(network, radius, h.points, h.axis, h.through or None)
+        probes = run.effect("bonds line", lambda: HardyProbes(points, network.positions, springs.pairs_p2, radius),
                             key=_key(net_key, h), count="bond_matrix")
 
     def apply_load():
