@@ -21,6 +21,7 @@ compute the same thing; the tests check one against the other.
 """
 import copy
 import functools
+import math
 
 import numpy as np
 
@@ -49,7 +50,6 @@ class SpringArrays:
         self.inv_L0_p = _frozen(1.0 / self.L0_p)
         degree_n = springs.degree_n
         self.inv_degree_n = _frozen(np.divide(1.0, degree_n, out=np.zeros(self.n_nodes), where=degree_n > 0))
-        self.isolated_n = np.flatnonzero(degree_n == 0)  # nodes no spring's length would flag as non-finite
 
     @functools.cached_property
     def kl2_sum_n(self):
@@ -57,11 +57,18 @@ class SpringArrays:
         kl2_p = self.k_p * self.L0_p**2
         return _frozen(np.bincount(self.a_p, kl2_p, self.n_nodes) + np.bincount(self.b_p, kl2_p, self.n_nodes))
 
+    @functools.cached_property
+    def kernel_inputs(self):
+        """The arguments of ``kernel.TWO_PASS`` after the positions (kl2_sum_n is unread for D = 0)."""
+        kl2_sum_n = self.kl2_sum_n if self.D != 0.0 else self.inv_degree_n
+        return self.a_p, self.b_p, self.k_p, self.L0_p, self.inv_L0_p, self.D, self.inv_degree_n, kl2_sum_n
+
     def replace(self, stiffness=None, rest_length=None):
         """The same springs with other k_p and/or L0_p, unvalidated (k of any sign: tuning
         feeds search directions through the kernel, whose forces are linear in k)."""
         other = copy.copy(self)
         other.__dict__.pop("kl2_sum_n", None)
+        other.__dict__.pop("kernel_inputs", None)
         for name, value in (("k_p", stiffness), ("L0_p", rest_length)):
             if value is not None:
                 value = _frozen(value)
@@ -76,38 +83,45 @@ class SpringArrays:
 class KernelPass:
     """One compiled evaluation at ``positions_n3``: forces f_n3, tensions S_p, lengths L_p,
     node sums J_n, the energy, the virial (Voigt, eV), per-node virials (or None), and
-    the counts of collapsed springs and of non-finite lengths."""
+    the counts of collapsed springs and of non-finite lengths.  ``threaded``: on numba's
+    threads (``numba.set_num_threads``); not with ``node_virials``."""
 
     calls = 0  # compiled evaluations so far, all instances (tests count skipped work with it)
 
-    def __init__(self, positions_n3, arrays, collapse=0.0, node_virials=False):
+    def __init__(self, positions_n3, arrays, collapse=0.0, node_virials=False, threaded=False):
         KernelPass.calls += 1
         self.arrays, self.collapse = arrays, float(collapse)
         x_n3 = np.ascontiguousarray(positions_n3, dtype=np.float64)
-        if x_n3.ndim != 2 or x_n3.shape[1] != 3:
-            raise ValueError(f"positions must have shape (n, 3), got {x_n3.shape}")
-        if len(x_n3) != arrays.n_nodes:
-            raise ValueError(f"{len(x_n3)} positions but the spring table is for {arrays.n_nodes} nodes")
+        if x_n3.shape != (arrays.n_nodes, 3):
+            raise ValueError(f"positions have shape {x_n3.shape}; the spring table is for ({arrays.n_nodes}, 3)")
         n, P = arrays.n_nodes, arrays.a_p.size
         self.positions = x_n3
         self.forces, self.S_p, self.L_p, self.J_n = np.empty((n, 3)), np.empty(P), np.empty(P), np.empty(n)
         self.virial = np.empty(6)
-        node_virial_n6 = np.empty((n if node_virials else 0, 6))
-        function = kernel.TWO_PASS[arrays.D != 0.0, bool(node_virials)]
-        kl2_sum_n = arrays.kl2_sum_n if arrays.D != 0.0 else arrays.inv_degree_n  # unread for D = 0
-        self.energy, self.n_collapsed, self.n_bad = function(
-            x_n3, arrays.a_p, arrays.b_p, arrays.k_p, arrays.L0_p, arrays.inv_L0_p, arrays.D, arrays.inv_degree_n,
-            kl2_sum_n, self.collapse, self.forces, self.S_p, self.L_p, self.J_n, self.virial, node_virial_n6)
-        self.node_virials = node_virial_n6 if node_virials else None
-        if arrays.isolated_n.size and not np.isfinite(x_n3[arrays.isolated_n]).all():
-            self.n_bad += 1
+        self.node_virials = np.empty((n, 6)) if node_virials else None
+        function = kernel.TWO_PASS[arrays.D != 0.0, self.node_virials is not None]
+        if threaded and not node_virials:
+            function = kernel.two_pass_threaded
+        self.energy, gap, check = function(x_n3, *arrays.kernel_inputs, self.collapse, self.forces, self.S_p, self.L_p,
+                                           self.J_n, self.virial, _NO_NODES if self.node_virials is None else self.node_virials)
+        self.n_collapsed = self.n_bad = 0
+        if not (gap > 0.0 and math.isfinite(check)):  # look closer
+            finite_p = np.isfinite(self.L_p)
+            self.n_collapsed = int(np.count_nonzero(finite_p & (self.L_p <= self.collapse * arrays.L0_p)))
+            self.n_bad = int(np.count_nonzero(~finite_p)) + int(not np.isfinite(x_n3).all())
+            self.n_bad += int(not self.n_bad and not math.isfinite(check))  # finite lengths, overflowing sums
 
     def check_finite(self):
         """ValueError naming the first non-finite position (or overflowing spring), if any."""
         if self.n_bad:
             finite_points(self.positions)
-            p = int(np.flatnonzero(~np.isfinite(self.L_p))[0])
-            raise ValueError(f"spring {p} has a non-finite length {self.L_p[p]} (positions overflow)")
+            bad_p = np.flatnonzero(~np.isfinite(self.L_p))
+            if bad_p.size:
+                raise ValueError(f"spring {bad_p[0]} has a non-finite length {self.L_p[bad_p[0]]} (positions overflow)")
+            raise ValueError("the energy or the virial overflows (positions too large)")
+
+
+_NO_NODES = np.empty((0, 6))
 
 
 def compiled_kernel(positions_n3, arrays, collapse=0.0):

@@ -7,8 +7,10 @@ sum -sum_p S_p L_p u_p (x) u_p for pairwise central forces in a non-periodic bod
 the cost of N instead of P terms.  The variant ``*_nodes`` instead accumulates each
 spring's virial half to each of its nodes (ASE's ``stresses``) and sums those.
 
-A non-finite length (a NaN or infinite position) is counted, not raised: the caller
-turns the count into a ValueError.  Springs no longer than ``collapse`` L0 are counted.
+No test inside the loops: the call returns the smallest L_p - collapse L0_p, and a NaN
+or infinite position makes the energy or the virial non-finite (a NaN position at an
+isolated node too: x (x) f = NaN * 0).  The caller looks closer only when one of these
+says so, and raises.
 
 Four entry points ``TWO_PASS[dispersive, per_node]``, so that no flag
 is tested inside the loops; each is compiled once, eagerly, for the explicit
@@ -24,63 +26,120 @@ _F2 = types.Array(types.float64, 2, "C", readonly=True)
 _I1 = types.Array(types.int32, 1, "C", readonly=True)
 _W1 = types.Array(types.float64, 1, "C")
 _W2 = types.Array(types.float64, 2, "C")
-SIGNATURE = types.Tuple((types.float64, types.int64, types.int64))(
+SIGNATURE = types.UniTuple(types.float64, 3)(
     _F2, _I1, _I1, _F1, _F1, _F1, types.float64, _F1, _F1, types.float64,  # inputs
     _W2, _W1, _W1, _W1, _W1, _W2)  # outputs: f_n3, S_p, L_p, J_n, virial_6, node_virial_n6
 
 
 @numba.njit(inline="always")
-def _body(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
-          f_n3, S_p, L_p, J_n, virial_6, node_virial_n6, dispersive, per_node):
+def _pass_1(x_n3, a_p, b_p, k_p, L0_p, D, collapse, lo, hi, f_n3, S_p, L_p, J_n, virial_6, node_virial_n6,
+            dispersive, per_node):
+    """Springs lo..hi: lengths, the direct forces (D = 0) or J_n; returns (2 E_direct / (1-|D|), gap)."""
     direct = 1.0 - abs(D)
-    f_n3[:] = 0.0
-    J_n[:] = 0.0
-    virial_6[:] = 0.0
-    node_virial_n6[:] = 0.0
-    twice_direct_energy = 0.0
-    n_collapsed = 0
-    n_bad = 0
-    for p in range(a_p.size):  # pass 1
+    twice_energy = 0.0
+    gap = np.inf
+    for p in range(lo, hi):
         a, b = a_p[p], b_p[p]
         dx = x_n3[b, 0] - x_n3[a, 0]
         dy = x_n3[b, 1] - x_n3[a, 1]
         dz = x_n3[b, 2] - x_n3[a, 2]
         L = np.sqrt(dx * dx + dy * dy + dz * dz)
-        if not L > collapse * L0_p[p]:  # short, or NaN
-            if L != L:
-                n_bad += 1
-            else:
-                n_collapsed += 1
-                L = max(L, 1e-300)
-        elif L == np.inf:
-            n_bad += 1
+        gap = min(gap, L - collapse * L0_p[p])
         L_p[p] = L
         dL = L - L0_p[p]
         F = -k_p[p] * dL
-        twice_direct_energy -= F * dL
+        twice_energy -= F * dL
         if dispersive:
             j = 0.5 * D * F * L0_p[p]
             J_n[a] += j
             J_n[b] += j
         else:
-            _add_spring(x_n3, f_n3, node_virial_n6, virial_6, a, b, direct * F, L, per_node)
             S_p[p] = direct * F
-    energy = 0.5 * direct * twice_direct_energy
+            _add_spring(f_n3, node_virial_n6, virial_6, a, b, direct * F / max(L, 1e-300), dx, dy, dz, per_node)
+    return twice_energy, gap
+
+
+@numba.njit(inline="always")
+def _pass_2(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, share_n, lo, hi, f_n3, S_p, L_p, virial_6, node_virial_n6,
+            per_node):
+    """Springs lo..hi: redistribute share_n = J_n / b_n over the node's springs."""
+    direct = 1.0 - abs(D)
+    for p in range(lo, hi):
+        a, b = a_p[p], b_p[p]
+        L = L_p[p]
+        S = -direct * k_p[p] * (L - L0_p[p]) + (share_n[a] + share_n[b]) * inv_L0_p[p]
+        S_p[p] = S
+        dx = x_n3[b, 0] - x_n3[a, 0]
+        dy = x_n3[b, 1] - x_n3[a, 1]
+        dz = x_n3[b, 2] - x_n3[a, 2]
+        _add_spring(f_n3, node_virial_n6, virial_6, a, b, S / max(L, 1e-300), dx, dy, dz, per_node)
+
+
+@numba.njit(inline="always")
+def _node_energy(J_n, inv_degree_n, kl2_sum_n, D, share_n, n):
+    """Node n's dispersive energy J_n^2 / (D b_n <k L0^2>_n); sets share_n[n] = J_n / b_n."""
+    share_n[n] = J_n[n] * inv_degree_n[n]
+    return J_n[n] * J_n[n] / (D * kl2_sum_n[n]) if kl2_sum_n[n] > 0.0 else 0.0
+
+
+@numba.njit(inline="always")
+def _body(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
+          f_n3, S_p, L_p, J_n, virial_6, node_virial_n6, dispersive, per_node):
+    f_n3[:] = 0.0
+    J_n[:] = 0.0
+    virial_6[:] = 0.0
+    node_virial_n6[:] = 0.0
+    P = a_p.size
+    twice_energy, gap = _pass_1(x_n3, a_p, b_p, k_p, L0_p, D, collapse, 0, P, f_n3, S_p, L_p, J_n, virial_6,
+                                node_virial_n6, dispersive, per_node)
+    energy = 0.5 * (1.0 - abs(D)) * twice_energy
     if dispersive:
         share_n = np.empty_like(J_n)
-        for n in range(J_n.size):  # the node part of the energy, and J_n / b_n for pass 2
-            share_n[n] = J_n[n] * inv_degree_n[n]
-            if kl2_sum_n[n] > 0.0:
-                energy += J_n[n] * J_n[n] / (D * kl2_sum_n[n])
-        for p in range(a_p.size):  # pass 2: redistribute J_n / b_n over the node's springs
-            a, b = a_p[p], b_p[p]
-            L = L_p[p]
-            S = -direct * k_p[p] * (L - L0_p[p]) + (share_n[a] + share_n[b]) * inv_L0_p[p]
-            S_p[p] = S
-            _add_spring(x_n3, f_n3, node_virial_n6, virial_6, a, b, S, L, per_node)
+        for n in range(J_n.size):
+            energy += _node_energy(J_n, inv_degree_n, kl2_sum_n, D, share_n, n)
+        _pass_2(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, share_n, 0, P, f_n3, S_p, L_p, virial_6, node_virial_n6,
+                per_node)
     if not per_node:
         _node_virial(x_n3, f_n3, virial_6)
-    return energy, n_collapsed, n_bad
+    return energy, gap, energy + virial_6.sum()
+
+
+CHUNKS = 4  # spring chunks of the threaded kernel, each with its own force buffer (>= the threads used)
+
+
+@numba.njit(inline="always")
+def _threaded_body(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
+                   f_n3, S_p, L_p, J_n, virial_6, dispersive):
+    """``_body`` on numba's threads: contiguous spring chunks, one private force (and J)
+    buffer per chunk, summed over the chunks node by node (no write conflicts)."""
+    T = CHUNKS
+    P, n_nodes = a_p.size, x_n3.shape[0]
+    bounds = np.linspace(0, P, T + 1).astype(np.int64)
+    f_t = np.zeros((T, n_nodes, 3))
+    J_t = np.zeros((T, n_nodes) if dispersive else (T, 0))
+    twice_t, gap_t = np.empty(T), np.empty(T)
+    unused_6, unused_n6 = np.empty(6), np.empty((0, 6))
+    for t in numba.prange(T):
+        twice_t[t], gap_t[t] = _pass_1(x_n3, a_p, b_p, k_p, L0_p, D, collapse, bounds[t], bounds[t + 1], f_t[t],
+                                       S_p, L_p, J_t[t], unused_6, unused_n6, dispersive, False)
+    energy = 0.5 * (1.0 - abs(D)) * twice_t.sum()
+    if dispersive:
+        share_n = np.empty(n_nodes)
+        node_energy = 0.0
+        for n in numba.prange(n_nodes):
+            J_n[n] = J_t[:, n].sum()
+            node_energy += _node_energy(J_n, inv_degree_n, kl2_sum_n, D, share_n, n)
+        energy += node_energy
+        for t in numba.prange(T):
+            _pass_2(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, share_n, bounds[t], bounds[t + 1], f_t[t], S_p, L_p,
+                    unused_6, unused_n6, False)
+    else:
+        J_n[:] = 0.0
+    for n in numba.prange(n_nodes):
+        for c in range(3):
+            f_n3[n, c] = f_t[:, n, c].sum()
+    _node_virial(x_n3, f_n3, virial_6)
+    return energy, gap_t.min(), energy + virial_6.sum()
 
 
 @numba.njit(inline="always")
@@ -95,12 +154,8 @@ def scatter_pair(out_n3, a, b, g0, g1, g2):
 
 
 @numba.njit(inline="always")
-def _add_spring(x_n3, f_n3, node_virial_n6, virial_6, a, b, S, L, per_node):
-    """Forces -S u at a, +S u at b; with ``per_node`` the spring's virial too."""
-    s = S / L
-    dx = x_n3[b, 0] - x_n3[a, 0]
-    dy = x_n3[b, 1] - x_n3[a, 1]
-    dz = x_n3[b, 2] - x_n3[a, 2]
+def _add_spring(f_n3, node_virial_n6, virial_6, a, b, s, dx, dy, dz, per_node):
+    """Forces -s d at a, +s d at b (s = S / L, d = x_b - x_a); with ``per_node`` the virial too."""
     gx, gy, gz = s * dx, s * dy, s * dz
     scatter_pair(f_n3, a, b, gx, gy, gz)
     if per_node:
@@ -140,5 +195,16 @@ def _entry(dispersive, per_node):
     return numba.njit(SIGNATURE, cache=True, error_model="numpy")(two_pass)
 
 
-# TWO_PASS[dispersive, per_node](x_n3, ..., node_virial_n6) -> (energy, n_collapsed, n_bad)
+# TWO_PASS[dispersive, per_node](x_n3, ..., node_virial_n6) -> (energy, min_p L_p - collapse L0_p, a finiteness check)
 TWO_PASS = {(d, n): _entry(d, n) for d in (False, True) for n in (False, True)}
+
+
+@numba.njit(SIGNATURE, cache=True, error_model="numpy", parallel=True)
+def two_pass_threaded(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
+                      f_n3, S_p, L_p, J_n, virial_6, node_virial_n6):
+    """``two_pass`` on numba's threads, D = 0 or not (no per-node virials: node_virial_n6 is unread)."""
+    if D == 0.0:
+        return _threaded_body(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
+                              f_n3, S_p, L_p, J_n, virial_6, False)
+    return _threaded_body(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
+                          f_n3, S_p, L_p, J_n, virial_6, True)

@@ -52,6 +52,11 @@ def test_compiled_matches_reference(paper_cube, D):
         out = KernelPass(x, arrays, 0.5, node_virials)
         assert out.energy == pytest.approx(energy(arrays, ref[2], ref[3]), rel=1e-12)
         assert np.abs(out.virial - virial_6).max() <= 1e-12 * np.abs(virial_6).max()
+    threaded = KernelPass(x, arrays, 0.5, threaded=True)
+    for name in ("forces", "S_p", "L_p", "J_n", "virial"):
+        a, b = getattr(threaded, name), getattr(out, name)
+        assert np.abs(a - b).max() <= 1e-12 * max(np.abs(b).max(), 1e-300), name
+    assert threaded.energy == pytest.approx(out.energy, rel=1e-12)
     half_p6 = 0.5 * virial_p6
     node_n6 = np.stack([np.bincount(arrays.a_p, half_p6[:, c], arrays.n_nodes)
                         + np.bincount(arrays.b_p, half_p6[:, c], arrays.n_nodes) for c in range(6)], axis=1)
