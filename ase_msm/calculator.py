@@ -6,6 +6,8 @@ reported energy is a diagnostic, not a potential (see ``ase_msm.forces``), and a
 optimizer that line-searches on it can stall.  Use FIRE, an LBFGS/BFGS without line
 search, or ``ase_msm.solve.MSMNewton``.
 """
+import math
+
 import numpy as np
 from ase.calculators.calculator import Calculator, PropertyNotImplementedError, all_changes
 
@@ -36,6 +38,7 @@ class MSMCalculator(Calculator):
     implemented_properties = ["energy", "free_energy", "forces", "stress", "stresses"]
     nolabel = True
     _pass = None  # the last KernelPass, valid for self.atoms
+    threaded = False  # True: forces on numba's threads (benchmarks/peers.py --threads; docs/performance.md)
 
     def __init__(self, springs, material=None, D=None, volume=None, min_length_ratio=1e-6, **kwargs):
         super().__init__(**kwargs)
@@ -63,8 +66,9 @@ class MSMCalculator(Calculator):
     def _volume(self, atoms):
         if self.volume is not None:
             return float(self.volume)
-        volume = abs(float(np.linalg.det(atoms.cell.array)))
-        if not (np.isfinite(volume) and volume > 0):
+        (ax, ay, az), (bx, by, bz), (cx, cy, cz) = atoms.cell.array.tolist()
+        volume = abs(ax * (by * cz - bz * cy) - ay * (bx * cz - bz * cx) + az * (bx * cy - by * cx))  # det
+        if not (math.isfinite(volume) and volume > 0):
             raise ValueError("stress needs a volume: the atoms' cell is degenerate; set the cell or pass volume=")
         return volume
 
@@ -113,7 +117,7 @@ class MSMCalculator(Calculator):
         self._pass = None  # no stale pass survives an error below
         if len(self.atoms) != self.springs.n_nodes:
             raise ValueError(f"atoms has {len(self.atoms)} nodes but the spring table is for {self.springs.n_nodes}")
-        last = KernelPass(self.atoms.positions, self.arrays, self.min_length_ratio, node_virials)
+        last = KernelPass(self.atoms.positions, self.arrays, self.min_length_ratio, node_virials, self.threaded)
         last.check_finite()
         if last.n_collapsed:
             L_p = last.L_p

@@ -87,6 +87,11 @@ def _unit_vectors(x_n3, a_p, b_p, L_p, out_p3):
             out_p3[p, c] = (x_n3[b_p[p], c] - x_n3[a_p[p], c]) / L_p[p]
 
 
+def _readonly(array):
+    array.setflags(write=False)
+    return array
+
+
 class Linearisation:
     """H = -df/dx of the two-pass forces at one configuration.
 
@@ -101,8 +106,8 @@ class Linearisation:
         x_n3 = np.ascontiguousarray(positions_n3, dtype=np.float64)
         keep = slice(None) if select_p is None else np.flatnonzero(select_p)
         self.D, self.n_nodes, self.inv_degree_n = arrays.D, arrays.n_nodes, arrays.inv_degree_n
-        self.a_p, self.b_p = arrays.a_p[keep], arrays.b_p[keep]
-        self.inv_L0_p = arrays.inv_L0_p[keep]
+        # read-only whether or not select_p copies them: one compiled signature of the loops below
+        self.a_p, self.b_p, self.inv_L0_p = (_readonly(v[keep]) for v in (arrays.a_p, arrays.b_p, arrays.inv_L0_p))
         L_p = np.asarray(L_p)[keep]
         self.u_p3 = np.empty((len(L_p), 3))
         _unit_vectors(x_n3, self.a_p, self.b_p, L_p, self.u_p3)

@@ -38,8 +38,11 @@ def system_changes(old, atoms, tol=1e-15, excluded=()):
     if old is None:
         return list(all_changes)
     check = set(all_changes) - set(excluded)
-    changes = [name for name in ("cell", "pbc") if name in check and not equal(
-        getattr(old, name), getattr(atoms, name), atol=tol)]
+    changes = []
+    if "cell" in check and not _same(old.cell.array, atoms.cell.array, tol):
+        changes.append("cell")
+    if "pbc" in check and old.pbc.tolist() != atoms.pbc.tolist():
+        changes.append("pbc")
     check -= {"cell", "pbc"}
     changes += sorted(check & (set(old.arrays) ^ set(atoms.arrays)))
     changes += [name for name in sorted(check & set(old.arrays) & set(atoms.arrays))

@@ -9,8 +9,11 @@ Force rows, interleaved in one process, best of ``--repeat`` batches of ~0.2 s e
   kernel D=0 / D=0.3   ase_msm.forces.KernelPass (forces, energy, virial in one call)
   get_forces           atoms.get_forces() after moving one node (ASE's change detection,
                        the copy, FixAtoms included)
-  threaded kernel      (--threads) the NUMBA_NUM_THREADS-thread kernel, D=0
-  LAMMPS               `run N pre no post no` with no integrator: one force evaluation a step
+  threaded kernel      (--threads) the same on numba's threads (wall time; the others
+                       count the CPU time of the calling thread, which a busy machine's
+                       waits do not inflate)
+  LAMMPS               `run N pre no post no` with no integrator: one force evaluation a
+                       step; "with energy, virial": thermo (pe, press) every step
 Relaxation rows: LAMMPS `minimize` (cg) to ftol = tol * F_s (2-norm of the force vector),
 then MSMNewton to the max|F| LAMMPS reached; best of ``--relax-repeat``.
 
@@ -37,11 +40,13 @@ from lammps_setup import open_lammps  # noqa: E402
 BATCH = 0.2  # seconds per timed batch
 
 
-def batch_seconds(function, number):
-    t = time.perf_counter()
+def batch_seconds(function, number, clock=time.thread_time):
+    """Seconds per call; serial rows count this thread's CPU time (a busy machine's waits
+    do not count), threaded rows the wall time."""
+    t = clock()
     for _ in range(number):
         function()
-    return (time.perf_counter() - t) / number
+    return (clock() - t) / number
 
 
 class Body:
@@ -58,7 +63,8 @@ class Body:
         self.threads = threads
         try:
             self.lmp = open_lammps(self.springs, self.x_n3, ~self.network.inner)
-            for command in ["thermo_style custom step", "thermo 0", "neigh_modify every 1000000 delay 0 check no",
+            for command in ["thermo_style custom step pe press", "thermo 0",
+                            "neigh_modify every 1000000 delay 0 check no",
                             "run 0"]:
                 self.lmp.command(command)
             self.lammps_error = None
@@ -76,28 +82,38 @@ class Body:
         return self.atoms.get_forces()
 
     def force_rows(self):
-        """{row: (best seconds per evaluation)}, the rows interleaved."""
+        """{row: best seconds per evaluation}, the rows interleaved."""
         rows = {"kernel D=0": lambda: KernelPass(self.x_n3, self.arrays[0.0]),
                 "kernel D=0.3": lambda: KernelPass(self.x_n3, self.arrays[0.3]),
                 "atoms.get_forces() D=0": self.get_forces}
+        clocks = dict.fromkeys(rows, time.thread_time)
         if self.threads:
-            rows[f"threaded kernel D=0 ({numba.get_num_threads()} threads)"] = \
-                lambda: KernelPass(self.x_n3, self.arrays[0.0], threaded=True)
+            for D in (0.0, 0.3):
+                name = f"threaded kernel D={D:g} ({numba.get_num_threads()} threads, wall)"
+                rows[name] = (lambda D: lambda: KernelPass(self.x_n3, self.arrays[D], threaded=True))(D)
+                clocks[name] = time.perf_counter
         numbers = {name: max(1, int(BATCH / batch_seconds(f, 2))) for name, f in rows.items()}
         if self.lmp is not None:
             self.lmp.command("run 10 pre no post no")
             t = time.perf_counter()
             self.lmp.command("run 10 pre no post no")
             steps = max(10, int(BATCH / ((time.perf_counter() - t) / 10)))
-            rows["LAMMPS"] = lambda: self.lmp.command(f"run {steps} pre no post no")
-            numbers["LAMMPS"] = 1
+            for name, every in (("LAMMPS", 0), ("LAMMPS with energy, virial", 1)):
+                rows[name] = (lambda every: lambda: self.lammps_run(every, steps))(every)
+                numbers[name], clocks[name] = 1, time.thread_time
         best = dict.fromkeys(rows, np.inf)
         for _ in range(self.repeat):
             for name, function in rows.items():
-                best[name] = min(best[name], batch_seconds(function, numbers[name]))
-        if "LAMMPS" in best:
-            best["LAMMPS"] /= steps
+                best[name] = min(best[name], batch_seconds(function, numbers[name], clocks[name]))
+        for name in best:
+            if name.startswith("LAMMPS"):
+                best[name] /= steps
         return best
+
+    def lammps_run(self, thermo_every, steps):
+        """``steps`` force evaluations; with thermo every step LAMMPS also tallies energy and virial."""
+        self.lmp.command(f"thermo {thermo_every}")
+        self.lmp.command(f"run {steps} pre no post no")
 
     def max_force(self, atoms):
         return float(np.linalg.norm(atoms.get_forces(), axis=1).max()) / self.force_scale
@@ -115,8 +131,9 @@ class Body:
         atoms.positions = np.ctypeslib.as_array(self.lmp.gather_atoms("x", 1, 3)).reshape(n, 3)
         return seconds, self.max_force(atoms), int(self.lmp.extract_global("ntimestep"))
 
-    def newton(self, fmax_rel):
+    def newton(self, fmax_rel, threaded=False):
         atoms = self.fresh()
+        atoms.calc.threaded = threaded
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             opt = MSMNewton(atoms, logfile=None)
@@ -158,6 +175,14 @@ def main():
         t_lammps, t_newton = min(run[0] for run in lammps), min(run[0] for run in newton)
         relax.append((side, len(body.springs), t_lammps, lammps[0][2], reached, t_newton, newton[0][2],
                       newton[0][3], max(run[1] for run in newton)))
+        if args.threads:
+            body.newton(1e-4, threaded=True)
+            serial, threaded = [], []
+            for _ in range(args.relax_repeat):
+                serial.append(body.newton(reached)[0])
+                threaded.append(body.newton(reached, threaded=True)[0])
+            print(f"  whole MSMNewton relaxation, forces serial {min(serial):.3f} s, threaded {min(threaded):.3f} s "
+                  f"(threaded / serial {min(threaded) / min(serial):.2f})")
         body.lmp.close()
     if relax:
         print(f"\nstatic relaxation (D=0): LAMMPS minimize cg to ftol {args.ftol:g} F_s, then MSMNewton to the "
