@@ -101,7 +101,7 @@ class KernelPass:
         self.node_virials = np.empty((n, 6)) if node_virials else None
         function = kernel.TWO_PASS[arrays.D != 0.0, self.node_virials is not None]
         if threaded and not node_virials:
-            function = kernel.two_pass_threaded
+            function = kernel.two_pass_threaded()
         self.energy, gap, check = function(x_n3, *arrays.kernel_inputs, self.collapse, self.forces, self.S_p, self.L_p,
                                            self.J_n, self.virial, _NO_NODES if self.node_virials is None else self.node_virials)
         self.n_collapsed = self.n_bad = 0

@@ -15,8 +15,12 @@ says so, and raises.
 Four entry points ``TWO_PASS[dispersive, per_node]``, so that no flag
 is tested inside the loops; each is compiled once, eagerly, for the explicit
 ``SIGNATURE``.  Its read-only input types accept writable arrays too, so read-only
-spring tables and writable positions share one compiled version.
+spring tables and writable positions share one compiled version.  ``two_pass_threaded()``
+runs the same on numba's threads (contiguous spring chunks with private force buffers);
+it is compiled at its first use and is not the default (docs/performance.md).
 """
+import functools
+
 import numba
 import numpy as np
 from numba import types
@@ -199,12 +203,18 @@ def _entry(dispersive, per_node):
 TWO_PASS = {(d, n): _entry(d, n) for d in (False, True) for n in (False, True)}
 
 
-@numba.njit(SIGNATURE, cache=True, error_model="numpy", parallel=True)
-def two_pass_threaded(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
-                      f_n3, S_p, L_p, J_n, virial_6, node_virial_n6):
+def _two_pass_threaded(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
+                       f_n3, S_p, L_p, J_n, virial_6, node_virial_n6):
     """``two_pass`` on numba's threads, D = 0 or not (no per-node virials: node_virial_n6 is unread)."""
     if D == 0.0:
         return _threaded_body(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
                               f_n3, S_p, L_p, J_n, virial_6, False)
     return _threaded_body(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
                           f_n3, S_p, L_p, J_n, virial_6, True)
+
+
+@functools.cache
+def two_pass_threaded():
+    """The threaded kernel, compiled (or loaded from the cache) at its first use, not at import:
+    parallel code takes about a minute to compile here."""
+    return numba.njit(SIGNATURE, cache=True, error_model="numpy", parallel=True)(_two_pass_threaded)

@@ -52,15 +52,24 @@ def test_compiled_matches_reference(paper_cube, D):
         out = KernelPass(x, arrays, 0.5, node_virials)
         assert out.energy == pytest.approx(energy(arrays, ref[2], ref[3]), rel=1e-12)
         assert np.abs(out.virial - virial_6).max() <= 1e-12 * np.abs(virial_6).max()
-    threaded = KernelPass(x, arrays, 0.5, threaded=True)
-    for name in ("forces", "S_p", "L_p", "J_n", "virial"):
-        a, b = getattr(threaded, name), getattr(out, name)
-        assert np.abs(a - b).max() <= 1e-12 * max(np.abs(b).max(), 1e-300), name
-    assert threaded.energy == pytest.approx(out.energy, rel=1e-12)
     half_p6 = 0.5 * virial_p6
     node_n6 = np.stack([np.bincount(arrays.a_p, half_p6[:, c], arrays.n_nodes)
                         + np.bincount(arrays.b_p, half_p6[:, c], arrays.n_nodes) for c in range(6)], axis=1)
     assert np.abs(out.node_virials - node_n6).max() <= 1e-12 * np.abs(node_n6).max()
+
+
+@pytest.mark.slow  # compiles the parallel kernel (about a minute); the serial one is checked above
+@pytest.mark.parametrize("D", [0.0, 0.3])
+def test_threaded_matches_serial(paper_cube, D):
+    arrays = SpringArrays(paper_cube.with_stiffness(Material(K=100.0, nu=0.25), "kL"), D)
+    x = jiggle(paper_cube.positions * 1.01, 0.02)
+    serial, threaded = KernelPass(x, arrays, 0.5), KernelPass(x, arrays, 0.5, threaded=True)
+    for name in ("forces", "S_p", "L_p", "J_n", "virial"):
+        a, b = getattr(threaded, name), getattr(serial, name)
+        assert np.abs(a - b).max() <= 1e-12 * max(np.abs(b).max(), 1e-300), name
+    assert threaded.energy == pytest.approx(serial.energy, rel=1e-12)
+    x[7, 1] = np.nan
+    assert KernelPass(x, arrays, 0.5, threaded=True).n_bad
 
 
 def test_d0_forces_are_energy_gradient(small_random):
