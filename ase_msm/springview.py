@@ -48,25 +48,28 @@ def _kernel(atoms):
     return calc, S_p, L_p, J_n
 
 
-def spring_force_parts(atoms):
-    """Scalar force of every spring at ``atoms`` (eV/Å), split as in Section 3.
-
-    Returns dict(total_p, direct_p, dispersive_p), each (P,) in the calculator's spring
-    order; total_p is the kernel's S_p and equals direct_p + dispersive_p.  Negative:
-    the spring pulls its nodes together; positive: it pushes them apart.
-    """
-    calc, S_p, L_p, J_n = _kernel(atoms)
-    arrays = calc.arrays
+def _parts(arrays, S_p, L_p, J_n):
     direct_p = (1.0 - abs(arrays.D)) * (-arrays.k_p * (L_p - arrays.L0_p))
     share_n = J_n * arrays.inv_degree_n
     dispersive_p = (share_n[arrays.a_p] + share_n[arrays.b_p]) * arrays.inv_L0_p
     return dict(total_p=S_p, direct_p=direct_p, dispersive_p=dispersive_p)
 
 
+def spring_force_parts(atoms):
+    """Scalar force of every spring at ``atoms`` (eV/Å), split as in Section 3.
+
+    Returns dict(total_p, direct_p, dispersive_p), each (P,) in the calculator's spring
+    order; total_p is the kernel's S_p and equals direct_p + dispersive_p (to rounding).
+    Negative: the spring pulls its nodes together; positive: it pushes them apart.
+    """
+    calc, S_p, L_p, J_n = _kernel(atoms)
+    return _parts(calc.arrays, S_p, L_p, J_n)
+
+
 def spring_values(atoms):
     """The force parts plus strain_p = L_p / L0_p - 1, stiffness_p (eV/Å²) and length_p (Å)."""
-    calc, _, L_p, _ = _kernel(atoms)
-    values = spring_force_parts(atoms)
+    calc, S_p, L_p, J_n = _kernel(atoms)
+    values = _parts(calc.arrays, S_p, L_p, J_n)
     values.update(strain_p=L_p * calc.arrays.inv_L0_p - 1.0, stiffness_p=calc.arrays.k_p.copy(), length_p=L_p)
     return values
 
