@@ -39,6 +39,33 @@ def write_atomically(path, write, overwrite=False, binary=False):
     return path
 
 
+FRAME_FORMATS = {".traj": ("traj", True), ".xyz": ("extxyz", False), ".extxyz": ("extxyz", False)}
+
+
+def write_frames(path, frames, format=None, overwrite=False):
+    """Write a list of Atoms (e.g. ``springview.snapshot`` s) with ase.io.write, atomically.
+
+    ``format``: "traj" or "extxyz", default from the extension (.traj, .xyz, .extxyz).
+    Per-atom arrays other than ASE's own survive only in extxyz.
+    """
+    from ase.io import write
+
+    path = os.fspath(path)
+    if format is None:
+        ext = os.path.splitext(path)[1].lower()
+        if ext not in FRAME_FORMATS:
+            raise ValueError(f"{path}: choose one of {sorted(FRAME_FORMATS)} or pass format=")
+        format, binary = FRAME_FORMATS[ext]
+    elif format in ("traj", "extxyz"):
+        binary = format == "traj"
+    else:
+        raise ValueError(f"format={format!r}; choose 'traj' or 'extxyz'")
+    frames = list(frames)
+    if not frames:
+        raise ValueError("no frames to write")
+    return write_atomically(path, lambda handle: write(handle, frames, format=format), overwrite, binary)
+
+
 def _umask():
     mask = os.umask(0)
     os.umask(mask)

@@ -23,7 +23,7 @@ from ase.calculators.singlepoint import SinglePointCalculator
 
 from .calculator import MSMCalculator
 from .checks import finite_points
-from .files import check_fresh, write_atomically
+from .files import check_fresh, write_atomically, write_frames
 from .forces import VOIGT_I, VOIGT_J, compiled_kernel
 from .hardy import von_mises
 
@@ -218,12 +218,6 @@ def scalar_arrays(name_values, count):
     return out
 
 
-def _write_extxyz(path, frame, overwrite):
-    from ase.io import write
-
-    return write_atomically(path, lambda handle: write(handle, frame, format="extxyz"), overwrite=overwrite)
-
-
 def write_spring_midpoints(path, atoms, parts, select_p=None, overwrite=False):
     """An extxyz with one "X" at each spring's midpoint and the (P,) arrays of ``parts``.
 
@@ -246,7 +240,7 @@ def write_spring_midpoints(path, atoms, parts, select_p=None, overwrite=False):
         frame.set_array(name, values[index_p])
     frame.set_array("node_a", a_p.astype(np.int64))
     frame.set_array("node_b", b_p.astype(np.int64))
-    return _write_extxyz(path, frame, overwrite)
+    return write_frames(path, [frame], "extxyz", overwrite)
 
 
 def node_fields(atoms, reference_positions, hardy_stress=None):
@@ -268,18 +262,24 @@ def node_fields(atoms, reference_positions, hardy_stress=None):
     return fields
 
 
-def write_node_extxyz(path, atoms, fields, overwrite=False):
-    """Write ``atoms`` with the scalar per-node ``fields`` and its calculator's results.
+def snapshot(atoms, fields=None):
+    """A copy of ``atoms`` holding this state's calculator results and the scalar ``fields``.
 
-    Energy and forces are computed if need be; stress is written when the calculator has
-    it for this state.  Constraints travel as ase's move_mask.
+    Energy and forces are computed if need be; stress is kept when the calculator has it
+    for this state.  Frames made this way give trajectories that ase gui can plot
+    (``ase gui -g "i, e, fmax"``) and colour.
     """
     frame = atoms.copy()
-    for name, values in scalar_arrays(fields, len(atoms)).items():
+    for name, values in scalar_arrays(fields or {}, len(atoms)).items():
         frame.set_array(name, values)
     if atoms.calc is not None:
         results = dict(energy=atoms.get_potential_energy(), forces=atoms.get_forces())
         if "stress" in atoms.calc.results:
-            results["stress"] = atoms.calc.results["stress"]
+            results["stress"] = atoms.calc.results["stress"].copy()
         frame.calc = SinglePointCalculator(frame, **results)
-    return _write_extxyz(path, frame, overwrite)
+    return frame
+
+
+def write_node_extxyz(path, atoms, fields, overwrite=False):
+    """Write ``snapshot(atoms, fields)`` as extxyz (constraints travel as ase's move_mask)."""
+    return write_frames(path, [snapshot(atoms, fields)], "extxyz", overwrite)

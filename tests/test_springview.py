@@ -7,7 +7,7 @@ from ase.io import read
 
 from ase_msm import Material, MSMCalculator, hardy_stresses
 from ase_msm import springview as sv
-from ase_msm.files import write_atomically
+from ase_msm.files import write_atomically, write_frames
 
 from conftest import jiggle, strained
 from gui_colours import gui_colours
@@ -184,3 +184,38 @@ def test_node_fields_refuse_wrong_shapes(small_random):
     with pytest.raises(ValueError, match="scalars"):
         sv.write_node_extxyz("never.xyz", atoms, {"u": atoms.positions})
     assert not os.path.exists("never.xyz")
+
+
+@pytest.mark.parametrize("name", ["run.traj", "run.xyz"])
+def test_snapshots_make_trajectories_with_results(small_random, tmp_path, name):
+    """Each frame keeps its own state's energy, forces and stress: no stale or repeated results."""
+    atoms = jiggled(small_random, 0.3)
+    frames, expected = [], []
+    for step in range(3):
+        atoms.positions[:, 0] *= 1.01
+        stress = atoms.get_stress()
+        frames.append(sv.snapshot(atoms, {"disp_x": atoms.positions[:, 0] - small_random.positions[:, 0]}))
+        expected.append((atoms.get_potential_energy(), atoms.get_forces().copy(), stress))
+    path = write_frames(tmp_path / name, frames)
+    back = read(path, ":")
+    assert len(back) == 3
+    energies = [frame.get_potential_energy() for frame in back]
+    assert len(set(energies)) == 3
+    for frame, (energy, forces, stress) in zip(back, expected):
+        assert frame.get_potential_energy() == pytest.approx(energy, rel=1e-8)
+        np.testing.assert_allclose(frame.get_forces(), forces, atol=1e-7 * np.abs(forces).max())
+        np.testing.assert_allclose(frame.get_stress(), stress, rtol=1e-7)
+    if name.endswith(".xyz"):
+        assert "disp_x" in colourable(back[-1])
+    with pytest.raises(FileExistsError):
+        write_frames(path, frames)
+
+
+def test_write_frames_refuses_unknown_formats(small_random, tmp_path):
+    with pytest.raises(ValueError, match="choose one of"):
+        write_frames(tmp_path / "a.pdb", [small_random.atoms])
+    with pytest.raises(ValueError, match="format="):
+        write_frames(tmp_path / "a.xyz", [small_random.atoms], format="vasp")
+    with pytest.raises(ValueError, match="no frames"):
+        write_frames(tmp_path / "a.xyz", [])
+    assert not list(tmp_path.iterdir())
