@@ -1,5 +1,7 @@
 """Per-spring force parts (Section 3), their pictures and the extxyz fields ase gui colours by."""
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -209,6 +211,24 @@ def test_snapshots_make_trajectories_with_results(small_random, tmp_path, name):
         assert "disp_x" in colourable(back[-1])
     with pytest.raises(FileExistsError):
         write_frames(path, frames)
+
+
+def test_ase_gui_plots_energy_and_fmax_of_every_frame(small_random, tmp_path):
+    """issue 10, item 4: `ase gui -t -g "i, e, fmax"` gave nan on the package's trajectories."""
+    atoms = jiggled(small_random, 0.3)
+    frames = []
+    for step in range(2):
+        atoms.positions[:, 1] *= 1.01
+        frames.append(sv.snapshot(atoms))
+    path = write_frames(tmp_path / "run.traj", frames)
+    run = subprocess.run([sys.executable, "-m", "ase", "gui", "-t", "-g", "i, e, fmax", path],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    rows = np.array([line.split() for line in run.stdout.splitlines() if line.strip()], dtype=float)
+    free = ~np.isin(np.arange(len(atoms)), atoms.constraints[0].index)
+    for row, frame in zip(rows, frames, strict=True):
+        assert row[1] == pytest.approx(frame.get_potential_energy(), rel=1e-8)
+        assert row[2] == pytest.approx(np.linalg.norm(frame.get_forces()[free], axis=1).max(), rel=1e-8)
 
 
 def test_write_frames_refuses_unknown_formats(small_random, tmp_path):
