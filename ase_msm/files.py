@@ -43,7 +43,7 @@ FRAME_FORMATS = {".traj": ("traj", True), ".xyz": ("extxyz", False), ".extxyz": 
 
 
 def write_frames(path, frames, format=None, overwrite=False):
-    """Write a list of Atoms (e.g. ``springview.snapshot`` s) with ase.io.write, atomically.
+    """Write a list of Atoms (e.g. ``springview.result_frame`` frames) with ase.io.write, atomically.
 
     ``format``: "traj" or "extxyz", default from the extension (.traj, .xyz, .extxyz).
     Per-atom arrays other than ASE's own survive only in extxyz.

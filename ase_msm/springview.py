@@ -262,18 +262,19 @@ def node_fields(atoms, reference_positions, hardy_stress=None):
     return fields
 
 
-def snapshot(atoms, fields=None):
+def result_frame(atoms, fields=None):
     """A copy of ``atoms`` holding this state's calculator results and the scalar ``fields``.
 
-    Energy and forces are computed if need be; stress is kept when the calculator has it
-    for this state.  Frames made this way give trajectories that ase gui can plot
+    Energy and forces (unconstrained, as ASE's calculators store them; the copy's
+    constraints apply on reading) are computed if need be; stress is kept when the
+    calculator has it for this state.  Frames made this way give trajectories that ase gui can plot
     (``ase gui -g "i, e, fmax"``) and colour.
     """
     frame = atoms.copy()
     for name, values in scalar_arrays(fields or {}, len(atoms)).items():
         frame.set_array(name, values)
     if atoms.calc is not None:
-        results = dict(energy=atoms.get_potential_energy(), forces=atoms.get_forces())
+        results = dict(energy=atoms.get_potential_energy(), forces=atoms.get_forces(apply_constraint=False))
         if "stress" in atoms.calc.results:
             results["stress"] = atoms.calc.results["stress"].copy()
         frame.calc = SinglePointCalculator(frame, **results)
@@ -281,5 +282,5 @@ def snapshot(atoms, fields=None):
 
 
 def write_node_extxyz(path, atoms, fields, overwrite=False):
-    """Write ``snapshot(atoms, fields)`` as extxyz (constraints travel as ase's move_mask)."""
-    return write_frames(path, [snapshot(atoms, fields)], "extxyz", overwrite)
+    """Write ``result_frame(atoms, fields)`` as extxyz (constraints travel as ase's move_mask)."""
+    return write_frames(path, [result_frame(atoms, fields)], "extxyz", overwrite)

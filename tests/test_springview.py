@@ -167,6 +167,8 @@ def test_node_extxyz_fields_colour_in_ase_gui(small_random, tmp_path):
     back = read(path)
     assert back.calc.get_potential_energy() == pytest.approx(atoms.get_potential_energy(), rel=1e-8)
     np.testing.assert_allclose(back.get_forces(), atoms.get_forces(), atol=1e-7 * np.abs(atoms.get_forces()).max())
+    raw = atoms.get_forces(apply_constraint=False)  # the file keeps the forces on fixed nodes too
+    np.testing.assert_allclose(back.get_forces(apply_constraint=False), raw, atol=1e-7 * np.abs(raw).max())
     np.testing.assert_allclose(back.get_stress(), stress, rtol=1e-7)
     assert len(back.constraints) == 1  # FixAtoms of the non-inner nodes, as move_mask
     keys = colourable(back)
@@ -189,14 +191,14 @@ def test_node_fields_refuse_wrong_shapes(small_random):
 
 
 @pytest.mark.parametrize("name", ["run.traj", "run.xyz"])
-def test_snapshots_make_trajectories_with_results(small_random, tmp_path, name):
+def test_result_frames_make_trajectories_with_results(small_random, tmp_path, name):
     """Each frame keeps its own state's energy, forces and stress: no stale or repeated results."""
     atoms = jiggled(small_random, 0.3)
     frames, expected = [], []
     for step in range(3):
         atoms.positions[:, 0] *= 1.01
         stress = atoms.get_stress()
-        frames.append(sv.snapshot(atoms, {"disp_x": atoms.positions[:, 0] - small_random.positions[:, 0]}))
+        frames.append(sv.result_frame(atoms, {"disp_x": atoms.positions[:, 0] - small_random.positions[:, 0]}))
         expected.append((atoms.get_potential_energy(), atoms.get_forces().copy(), stress))
     path = write_frames(tmp_path / name, frames)
     back = read(path, ":")
@@ -219,7 +221,7 @@ def test_ase_gui_plots_energy_and_fmax_of_every_frame(small_random, tmp_path):
     frames = []
     for step in range(2):
         atoms.positions[:, 1] *= 1.01
-        frames.append(sv.snapshot(atoms))
+        frames.append(sv.result_frame(atoms))
     path = write_frames(tmp_path / "run.traj", frames)
     run = subprocess.run([sys.executable, "-m", "ase", "gui", "-t", "-g", "i, e, fmax", path],
                          capture_output=True, text=True, timeout=120)
