@@ -5,7 +5,6 @@ A network is its nodes (``atoms``, an ase.Atoms whose cell is the box), its spri
 is inner when the sphere of radius ``cutoff`` around it lies inside the box (Section 5).
 """
 import os
-import tempfile
 import zipfile
 
 import numba
@@ -15,6 +14,7 @@ from ase.constraints import FixAtoms
 from matscipy.neighbours import neighbour_list
 
 from .checks import check_open, finite_points
+from .files import write_atomically
 from .material import D_RANGE
 from .springs import SpringTable
 
@@ -102,22 +102,11 @@ class Network:
     def save(self, path, overwrite: bool = False, D: float | None = None) -> None:
         """Write the network to ``path`` (.npz, no pickle), atomically.  ``D``: a dispersion
         to store with it, which ``ase.io.read`` gives the attached calculator."""
-        path = os.fspath(path)
-        if os.path.exists(path) and not overwrite:
-            raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
         data = dict(format=np.array(FORMAT), positions=self.positions, box=self.box,
                     cutoff=np.array(self.cutoff), inner=self.inner, **self.springs.save_arrays())
         if D is not None:
             data["D"] = np.array(check_open("D", D, D_RANGE))
-        folder = os.path.dirname(os.path.abspath(path))
-        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".npz.part")
-        try:
-            with os.fdopen(fd, "wb") as handle:
-                np.savez(handle, **data)
-            os.replace(tmp, path)
-        except BaseException:
-            os.unlink(tmp)
-            raise
+        write_atomically(path, lambda handle: np.savez(handle, **data), overwrite=overwrite, binary=True)
 
     @classmethod
     def load(cls, path) -> "Network":
