@@ -1,9 +1,15 @@
 """Writing output files atomically, never overwriting one unasked."""
 import os
 import tempfile
+from collections.abc import Callable, Iterable
+from typing import IO
+
+from ase import Atoms
+
+PathLike = str | os.PathLike
 
 
-def check_fresh(path, overwrite=False):
+def check_fresh(path: PathLike, overwrite: bool = False) -> str:
     """Raise FileExistsError if ``path`` exists and ``overwrite`` is not set (check early,
     before expensive work); returns ``path`` as a string."""
     path = os.fspath(path)
@@ -12,7 +18,8 @@ def check_fresh(path, overwrite=False):
     return path
 
 
-def write_atomically(path, write, overwrite=False, binary=False):
+def write_atomically(path: PathLike, write: Callable[[IO], object], overwrite: bool = False,
+                     binary: bool = False) -> str:
     """Call ``write(handle)`` on a temporary file next to ``path``, then move it into place.
 
     An existing ``path`` raises FileExistsError unless ``overwrite``; a failing ``write``
@@ -42,7 +49,8 @@ def write_atomically(path, write, overwrite=False, binary=False):
 FRAME_FORMATS = {".traj": ("traj", True), ".xyz": ("extxyz", False), ".extxyz": ("extxyz", False)}
 
 
-def write_frames(path, frames, format=None, overwrite=False):
+def write_frames(path: PathLike, frames: Iterable[Atoms], format: str | None = None,
+                 overwrite: bool = False) -> str:
     """Write a list of Atoms (e.g. ``springview.result_frame`` frames) with ase.io.write, atomically.
 
     ``format``: "traj" or "extxyz", default from the extension (.traj, .xyz, .extxyz).

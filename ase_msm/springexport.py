@@ -13,10 +13,13 @@ length (Å).  Nodes are numbered from 1 in the files, in the network's order.
 - ``write_vtp``: VTK XML PolyData (ASCII): nodes as points, springs as lines, the
   values as cell data and optional per-node fields as point data; ParaView opens it.
 """
+from collections.abc import Mapping
+
 import numpy as np
+from ase import Atoms
 
 from .checks import finite_points
-from .files import write_atomically
+from .files import PathLike, write_atomically
 from .springview import msm_calculator, scalar_arrays, spring_values
 
 BOND_COLUMNS = ("index", "btype", "batom1", "batom2")
@@ -38,7 +41,7 @@ def _bounds(atoms, x):
     return np.stack([lo - pad, hi + pad], axis=1)
 
 
-def write_lammps_data(path, atoms, overwrite=False):
+def write_lammps_data(path: PathLike, atoms: Atoms, overwrite: bool = False) -> str:
     """LAMMPS data file (atom_style bond) of the nodes of ``atoms`` and its calculator's springs."""
     calc = msm_calculator(atoms)
     x = finite_points(atoms.positions)
@@ -63,7 +66,8 @@ def write_lammps_data(path, atoms, overwrite=False):
     return write_atomically(path, write, overwrite=overwrite)
 
 
-def write_lammps_bond_values(path, atoms, values=None, overwrite=False, timestep=0):
+def write_lammps_bond_values(path: PathLike, atoms: Atoms, values: Mapping[str, np.ndarray] | None = None,
+                             overwrite: bool = False, timestep: int = 0) -> str:
     """The per-spring ``values`` (default ``spring_values``) as a LAMMPS dump local file.
 
     Columns: index btype batom1 batom2 and one per value, named as in ``values`` without
@@ -98,7 +102,8 @@ def _data_array(name, values, components=1):
     return f'<DataArray type="{kind}" Name="{name}"{extra} format="ascii">\n{text}\n</DataArray>\n'
 
 
-def write_vtp(path, atoms, values=None, node_fields=None, overwrite=False):
+def write_vtp(path: PathLike, atoms: Atoms, values: Mapping[str, np.ndarray] | None = None,
+              node_fields: Mapping[str, np.ndarray] | None = None, overwrite: bool = False) -> str:
     """VTK XML PolyData: nodes as points, springs as lines with ``values`` as cell data.
 
     ``values`` default ``spring_values(atoms)``; ``node_fields`` (e.g.

@@ -16,6 +16,7 @@ pushes), blue where compressive (S < 0, it pulls).  ``plot_force_parts`` draws t
 arrays ase gui can colour by.
 """
 import os
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from ase import Atoms
@@ -23,16 +24,18 @@ from ase.calculators.singlepoint import SinglePointCalculator
 
 from .calculator import MSMCalculator
 from .checks import finite_points
-from .files import check_fresh, write_atomically, write_frames
+from .files import PathLike, check_fresh, write_atomically, write_frames
 from .forces import VOIGT_I, VOIGT_J, compiled_kernel
 from .hardy import von_mises
 
 PARTS = ("total_p", "direct_p", "dispersive_p")
 TITLES = {"total_p": "total", "direct_p": "direct", "dispersive_p": "dispersive"}
+Slab = float | tuple[float, float] | None
 VOIGT_NAMES = tuple("xyz"[i] + "xyz"[j] for i, j in zip(VOIGT_I, VOIGT_J))  # xx yy zz yz xz xy
 
 
-def msm_calculator(atoms):
+def msm_calculator(atoms: Atoms) -> MSMCalculator:
+    """``atoms.calc`` if it is an MSMCalculator, else a ValueError naming what it is."""
     if not isinstance(atoms.calc, MSMCalculator):
         raise ValueError(f"atoms.calc is {type(atoms.calc).__name__}; spring forces need an MSMCalculator")
     return atoms.calc
@@ -55,7 +58,7 @@ def _parts(arrays, S_p, L_p, J_n):
     return dict(total_p=S_p, direct_p=direct_p, dispersive_p=dispersive_p)
 
 
-def spring_force_parts(atoms):
+def spring_force_parts(atoms: Atoms) -> dict[str, np.ndarray]:
     """Scalar force of every spring at ``atoms`` (eV/Å), split as in Section 3.
 
     Returns dict(total_p, direct_p, dispersive_p), each (P,) in the calculator's spring
@@ -66,7 +69,7 @@ def spring_force_parts(atoms):
     return _parts(calc.arrays, S_p, L_p, J_n)
 
 
-def spring_values(atoms):
+def spring_values(atoms: Atoms) -> dict[str, np.ndarray]:
     """The force parts plus strain_p = L_p / L0_p - 1, stiffness_p (eV/Å²) and length_p (Å)."""
     calc, S_p, L_p, J_n = _kernel(atoms)
     values = _parts(calc.arrays, S_p, L_p, J_n)
@@ -83,7 +86,7 @@ def _per_spring(name, values_p, count):
     return values_p
 
 
-def slab_springs(atoms, axis=2, slab=None):
+def slab_springs(atoms: Atoms, axis: int = 2, slab: float | tuple[float, float] | None = None) -> np.ndarray:
     """Bool mask of the springs whose midpoints lie in a slab normal to ``axis``.
 
     ``slab``: (lo, hi) in Å, or a thickness centred on the middle of the nodes along
@@ -173,8 +176,9 @@ def _format(path):
     return ext
 
 
-def plot_spring_slab(atoms, values_p, path, axis=2, slab=None, title="", label="value", vmax=None,
-                     cmap="coolwarm", dpi=110, overwrite=False):
+def plot_spring_slab(atoms: Atoms, values_p: np.ndarray, path: PathLike, axis: int = 2, slab: Slab = None,
+                     title: str = "", label: str = "value", vmax: float | None = None, cmap: str = "coolwarm",
+                     dpi: int = 110, overwrite: bool = False) -> str:
     """Draw the springs of a slab (see ``slab_springs``) coloured by ``values_p`` (P,) to ``path``.
 
     The springs are line segments in the current positions, projected on the two axes
@@ -186,7 +190,9 @@ def plot_spring_slab(atoms, values_p, path, axis=2, slab=None, title="", label="
     return _draw([(atoms, [values_p], "")], path, axis, slab, [title], label, vmax, overwrite, cmap, dpi)
 
 
-def plot_force_parts(atoms, path, axis=2, slab=None, labels=None, vmax=None, dpi=110, overwrite=False):
+def plot_force_parts(atoms: Atoms | Sequence[Atoms], path: PathLike, axis: int = 2, slab: Slab = None,
+                     labels: Sequence[str] | None = None, vmax: float | None = None, dpi: int = 110,
+                     overwrite: bool = False) -> str:
     """Figure 3: total, direct and dispersive spring force of a slab, side by side.
 
     ``atoms``: one Atoms (one row) or a list of them (one row each, with ``labels``,
@@ -207,7 +213,7 @@ def plot_force_parts(atoms, path, axis=2, slab=None, labels=None, vmax=None, dpi
     return _draw(rows, path, axis, slab, [TITLES[name] for name in PARTS], label, vmax, overwrite, dpi=dpi)
 
 
-def scalar_arrays(name_values, count):
+def scalar_arrays(name_values: Mapping[str, np.ndarray], count: int) -> dict[str, np.ndarray]:
     """{name without the _p / _n suffix: (count,) float array}, checked."""
     out = {}
     for name, values in name_values.items():
@@ -218,7 +224,8 @@ def scalar_arrays(name_values, count):
     return out
 
 
-def write_spring_midpoints(path, atoms, parts, select_p=None, overwrite=False):
+def write_spring_midpoints(path: PathLike, atoms: Atoms, parts: Mapping[str, np.ndarray], select_p: np.ndarray | None = None,
+                           overwrite: bool = False) -> str:
     """An extxyz with one "X" at each spring's midpoint and the (P,) arrays of ``parts``.
 
     ``parts`` as from ``spring_force_parts`` or ``spring_values`` (keys lose their "_p");
@@ -243,7 +250,7 @@ def write_spring_midpoints(path, atoms, parts, select_p=None, overwrite=False):
     return write_frames(path, [frame], "extxyz", overwrite)
 
 
-def node_fields(atoms, reference_positions, hardy_stress=None):
+def node_fields(atoms: Atoms, reference_positions: np.ndarray, hardy_stress: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Scalar per-node fields: disp (|u|, Å) and disp_x, disp_y, disp_z of u = x - reference;
     with ``hardy_stress`` (N, 6 Voigt, eV/Å³) also hardy_xx ... hardy_xy and von_mises."""
     x = finite_points(atoms.positions)
@@ -262,7 +269,7 @@ def node_fields(atoms, reference_positions, hardy_stress=None):
     return fields
 
 
-def result_frame(atoms, fields=None):
+def result_frame(atoms: Atoms, fields: Mapping[str, np.ndarray] | None = None) -> Atoms:
     """A copy of ``atoms`` holding this state's calculator results and the scalar ``fields``.
 
     Energy and forces (unconstrained, as ASE's calculators store them; the copy's
@@ -281,6 +288,6 @@ def result_frame(atoms, fields=None):
     return frame
 
 
-def write_node_extxyz(path, atoms, fields, overwrite=False):
+def write_node_extxyz(path: PathLike, atoms: Atoms, fields: Mapping[str, np.ndarray], overwrite: bool = False) -> str:
     """Write ``result_frame(atoms, fields)`` as extxyz (constraints travel as ase's move_mask)."""
     return write_frames(path, [result_frame(atoms, fields)], "extxyz", overwrite)
