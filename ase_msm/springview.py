@@ -224,8 +224,8 @@ def scalar_arrays(name_values: Mapping[str, np.ndarray], count: int) -> dict[str
     return out
 
 
-def write_spring_midpoints(path: PathLike, atoms: Atoms, parts: Mapping[str, np.ndarray], select_p: np.ndarray | None = None,
-                           overwrite: bool = False) -> str:
+def write_spring_midpoints(path: PathLike, atoms: Atoms, parts: Mapping[str, np.ndarray], *,
+                           select_p: np.ndarray | None = None, overwrite: bool = False) -> str:
     """An extxyz with one "X" at each spring's midpoint and the (P,) arrays of ``parts``.
 
     ``parts`` as from ``spring_force_parts`` or ``spring_values`` (keys lose their "_p");
@@ -250,7 +250,8 @@ def write_spring_midpoints(path: PathLike, atoms: Atoms, parts: Mapping[str, np.
     return write_frames(path, [frame], "extxyz", overwrite)
 
 
-def node_fields(atoms: Atoms, reference_positions: np.ndarray, hardy_stress: np.ndarray | None = None) -> dict[str, np.ndarray]:
+def node_fields(atoms: Atoms, reference_positions: np.ndarray,
+                hardy_stress: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Scalar per-node fields: disp (|u|, Å) and disp_x, disp_y, disp_z of u = x - reference;
     with ``hardy_stress`` (N, 6 Voigt, eV/Å³) also hardy_xx ... hardy_xy and von_mises."""
     x = finite_points(atoms.positions)

@@ -134,8 +134,8 @@ def test_spring_midpoints_extxyz(small_random, tmp_path):
     back = read(path)
     calc = atoms.calc
     assert len(back) == len(calc.springs)
-    np.testing.assert_allclose(back.positions, 0.5 * (atoms.positions[calc.arrays.a_p] + atoms.positions[calc.arrays.b_p]),
-                               atol=1e-7)
+    x = atoms.positions
+    np.testing.assert_allclose(back.positions, 0.5 * (x[calc.arrays.a_p] + x[calc.arrays.b_p]), atol=1e-7)
     for name, value in values.items():
         np.testing.assert_allclose(back.get_array(name[:-2]), value, rtol=1e-7, atol=1e-7 * np.abs(value).max())
     np.testing.assert_array_equal(np.stack([back.get_array("node_a"), back.get_array("node_b")], 1),
