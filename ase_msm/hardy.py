@@ -132,7 +132,7 @@ class HardyProbes:
     (else the strain fit is singular): a probe that does not raises ValueError.
     """
 
-    def __init__(self, points_m3, reference_positions_n3, pairs_p2, radius=None):
+    def __init__(self, points_m3, reference_positions_n3, pairs_p2, radius: float | None = None):
         self.points_m3 = finite_points(points_m3, "points", "probe")
         self.reference_positions_n3 = finite_points(reference_positions_n3, "reference positions")
         self.pairs_p2 = _pairs(pairs_p2, len(self.reference_positions_n3))
@@ -172,11 +172,11 @@ class HardyProbes:
         moment_m33 = moment_m9.reshape(-1, 3, 3)
         return np.swapaxes(np.linalg.solve(self.normal_m33, np.swapaxes(moment_m33, 1, 2)), 1, 2)
 
-    def deformation_gradient(self, positions_n3):
+    def deformation_gradient(self, positions_n3) -> np.ndarray:
         """Least-squares F_m (M, 3, 3) over each probe's springs, weighted by B_mp."""
         return self._fit(self.bonds @ self._moments(positions_n3))
 
-    def strain(self, positions_n3, measure="small"):
+    def strain(self, positions_n3, measure: str = "small") -> np.ndarray:
         """Local strain (M, 6) Voigt rows, tensor components: sym(F) - I or (F^T F - I) / 2."""
         if measure not in MEASURES:
             raise ValueError(f"measure={measure!r}; choose one of {MEASURES}")
@@ -187,7 +187,7 @@ class HardyProbes:
             tensor = 0.5 * (np.einsum("mki,mkj->mij", F, F) - np.eye(3))
         return tensor[:, VOIGT_I, VOIGT_J]
 
-    def stress(self, atoms):
+    def stress(self, atoms) -> np.ndarray:
         """Hardy (Cauchy) stress (M, 6) at the probes, Eq. 16 over the deformed probe volume."""
         calc = _msm_calculator(atoms)
         if not np.array_equal(calc.springs.pairs_p2, self.pairs_p2):
@@ -206,7 +206,7 @@ def _msm_calculator(atoms):
     return atoms.calc
 
 
-def node_probes(network, radius=None, inner_only=False):
+def node_probes(network, radius: float | None = None, inner_only: bool = False) -> "HardyProbes":
     """HardyProbes at the nodes of ``network`` (all, or the inner ones), reference = its positions."""
     points = network.positions[network.inner] if inner_only else network.positions
     if radius is None:
@@ -214,7 +214,7 @@ def node_probes(network, radius=None, inner_only=False):
     return HardyProbes(points, network.positions, network.springs.pairs_p2, radius)
 
 
-def hardy_stresses(atoms, radius=None):
+def hardy_stresses(atoms, radius: float | None = None) -> np.ndarray:
     """Hardy stress (N, 6) at every node of ``atoms`` in its present geometry.
 
     The bond matrix is built from the current positions (so J = 1); ``radius``
@@ -228,7 +228,7 @@ def hardy_stresses(atoms, radius=None):
     return HardyProbes(atoms.positions, atoms.positions, springs.pairs_p2, radius).stress(atoms)
 
 
-def von_mises(stress_x6):
+def von_mises(stress_x6) -> np.ndarray:
     """Von Mises equivalent stress of Voigt rows (..., 6), xx yy zz yz xz xy."""
     s = np.asarray(stress_x6, dtype=np.float64)
     if s.shape[-1:] != (6,):

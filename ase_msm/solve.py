@@ -53,7 +53,7 @@ def allowed_projectors(atoms):
     return P_n33
 
 
-def curvature_scale(atoms):
+def curvature_scale(atoms) -> float:
     """Mean diagonal of H = -df/dx over the coordinates atoms' constraints leave free (eV/Å^2).
 
     A good ``alpha`` (initial Hessian) for ASE's BFGS and LBFGS: their default 70 is

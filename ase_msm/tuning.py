@@ -68,7 +68,7 @@ class TuningReport:
                 f"{self.seconds:.3f} s")
 
 
-def kl_score(network, springs):
+def kl_score(network, springs) -> float:
     """S_kL of Eq. 20: the mean over inner nodes n of |sum_b k_b L_b| / sum_b k_b |L_b|.
 
     L_b is the vector from n to the other node of spring b at the network's positions;
@@ -93,7 +93,7 @@ def _balance_score(vector_n3, scale_n, inner_n):
     return float(np.mean(np.sqrt(np.einsum("ij,ij->i", v_u3, v_u3)) / scale_n[use]))
 
 
-def kl_const(network, material, density="bulk"):
+def kl_const(network, material, density: str = "bulk") -> tuple:
     """Section 5.1: k_p L_p the same for all springs, scaled by Eq. 15."""
     t0 = time.perf_counter()
     springs = network.with_stiffness(material, "kL", density)
@@ -599,7 +599,7 @@ def ikl_tune(network, springs, material, *, eps=EPS, clamp=CLAMP, target=TARGET,
     return table, report
 
 
-def variants(network, material, logfile=None):
+def variants(network, material, logfile=None) -> dict:
     """The paper's four variants {name: (springs, report)}: k const, kL const, kL-tune, ikL-tune.
 
     k and kL const from Eq. 15 (``Network.with_stiffness``, bulk density); both tunings
