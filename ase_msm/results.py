@@ -14,7 +14,7 @@ A row holds
     and stress that the MSMCalculator gives at that state, as a SinglePointCalculator;
   * key-value pairs: ``scene``, ``variant``, ``seed``, ``cutoff``, ``nodes``, ``springs``,
     ``material_K``, ``material_nu``, ``material_C`` (when a material is given) and ``D``,
-    then ``metrics``: every real-number, string or bool entry of the dict, nested dicts
+    then ``metrics``: every finite real-number, string or bool entry of the dict, nested dicts
     flattened with ``_`` (``{"times": {"relax": 1.2}}`` -> ``times_relax``).  Keys that
     ase.db reserves or that are element symbols (``fmax``, ``S``) get a ``metric_``
     prefix; array entries go to ``data["arrays"]``; other objects are left out;

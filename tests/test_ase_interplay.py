@@ -41,6 +41,7 @@ def test_fit_elastic_constants_gives_the_affine_moduli(small_random):
     C, _ = fit_elastic_constants(atoms, symmetry="triclinic", N_steps=3, delta=1e-4, optimizer=None, verbose=False)
     expected = affine_moduli(small_random, springs)
     assert np.abs(C - expected).max() < 1e-6 * np.abs(expected).max()
+    assert C[:3, :3].sum() / 9 == pytest.approx(material.K, rel=1e-6)  # Eq. 15 over the body: K = (5/3) C at D = 0
 
 
 def test_numerical_hessian_needs_the_unconstrained_copy(small_random):

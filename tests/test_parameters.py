@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 from ase.calculators.calculator import Calculator
+from ase.io.jsonio import decode, encode
 
 from ase_msm import Material, MSMCalculator, SpringTable
 
@@ -96,6 +97,8 @@ def test_todict_rebuilds_identical_forces(strained_atoms):
     other.calc = rebuilt
     assert np.array_equal(other.get_forces(), atoms.get_forces())
     assert np.array_equal(other.get_stress(), atoms.get_stress())
+    other.calc = MSMCalculator(**decode(encode(dct)))  # through ASE's JSON (ase.db, .json files)
+    assert np.array_equal(other.get_forces(), atoms.get_forces())
 
 
 def test_reprs_show_the_physics(strained_atoms):
