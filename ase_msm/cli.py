@@ -1,4 +1,4 @@
-"""The ``ase-msm`` command line.
+"""The ``ase-msm`` command line (BLAS pinned to one thread: ``ase_msm.threads``).
 
 Every physical argument is checked at parse time (``ase_msm.cli_args``): a bad value is an
 argparse error (exit code 2, no traceback).  Output files are refused if they exist
@@ -15,6 +15,7 @@ from .cli_args import (add_common_options, atomic_output, check_outputs, poisson
 from .material import Material
 from .network import random_network
 from .scenes import VARIANT_METRICS, compare_variants, cube_scene, plot_variants, relax_expanded_cube
+from .threads import one_blas_thread
 
 CUBE_COLUMNS = [("S_kL", "S_kL"), ("mean_sigma_scaled", "<s22>s"), ("mean_sigma_relaxed", "<s22>r"),
                 ("Delta_t_eps_relaxed", "Dt_e22"), ("Delta_t_sigma_relaxed", "Dt_s22"),
@@ -186,6 +187,7 @@ def _version():
     return __version__
 
 
+@one_blas_thread  # every command: BLAS pinned to one thread around the numba work (ase_msm.threads)
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     if args.command == "young" and not args.sweep:
