@@ -10,8 +10,8 @@ import argparse
 import sys
 import time
 
-from .cli_args import (add_common_options, atomic_output, check_outputs, poisson_ratio, positive_float, quiet,
-                       seed, strain)
+from .cli_args import (add_common_options, atomic_output, check_outputs, database, poisson_ratio, positive_float,
+                       quiet, seed, strain)
 from .material import Material
 from .network import random_network
 from .scenes import VARIANT_METRICS, compare_variants, cube_scene, plot_variants, relax_expanded_cube
@@ -144,7 +144,7 @@ def _young(args):
 def _subcommand(sub, name, help, run, outputs=()):
     parser = sub.add_parser(name, help=help, description=help, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     add_common_options(parser, outputs=bool(outputs))
-    parser.add_argument("--db", default=None, metavar="FILE",
+    parser.add_argument("--db", type=database, default=None, metavar="FILE",
                         help="append one ase.db row per finished state (SQLite for .db; see ase_msm.results)")
     parser.set_defaults(run=run, outputs=("db", *outputs), command_parser=parser)
     return parser

@@ -6,7 +6,8 @@ value is an argparse error (usage line, exit code 2, no traceback) at parse time
 
     parser.add_argument("--nu", type=poisson_ratio, default=0.25, help="Poisson ratio")
 
-``add_common_options(parser, outputs=True)`` adds ``--quiet`` (and ``--overwrite``);
+``database`` checks a ``--db`` name (a .db or .json file that, if it exists, opens as an
+ase.db; or a server URL).  ``add_common_options(parser, outputs=True)`` adds ``--quiet`` (and ``--overwrite``);
 ``check_outputs(parser, args, *names)`` refuses, at parse time, an output file that exists
 (without ``--overwrite``) or whose folder is missing; ``atomic_output(path)`` yields a
 temporary name in the same folder and renames it to ``path`` only when the block
@@ -74,6 +75,23 @@ def seed(text: str) -> int:
     if not (0 <= value < 2**32):
         raise argparse.ArgumentTypeError(f"seed {text} must lie in [0, 2^32)")
     return value
+
+
+def database(text: str) -> str:
+    """An ase.db name: a .db (SQLite) or .json file, or a postgresql:// / mysql:// URL; an
+    existing file must open as a database (rows are appended to it)."""
+    if text.startswith(("postgresql://", "mysql://", "mariadb://")):
+        return text
+    if os.path.splitext(text)[1] not in (".db", ".json"):
+        raise argparse.ArgumentTypeError(f"{text}: use a .db (SQLite) or .json file, or a postgresql:// URL")
+    if os.path.exists(text):
+        from ase.db import connect
+
+        try:
+            len(connect(text))
+        except Exception as error:  # sqlite3.DatabaseError, JSONDecodeError, ...
+            raise argparse.ArgumentTypeError(f"{text} exists and is not an ase.db database ({error})") from None
+    return text
 
 
 def add_common_options(parser: argparse.ArgumentParser, outputs: bool = True) -> None:

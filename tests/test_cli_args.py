@@ -37,6 +37,12 @@ def test_bad_arguments_are_usage_errors(capsys, argv, message):
     exits_with_usage_error(capsys, argv, message)
 
 
+def test_db_must_be_a_database(capsys, tmp_path):
+    exits_with_usage_error(capsys, ["cube", "--db", str(tmp_path / "r.txt")], "use a .db (SQLite) or .json file")
+    (tmp_path / "junk.db").write_bytes(b"not sqlite at all" * 100)
+    exits_with_usage_error(capsys, ["cube", "--db", str(tmp_path / "junk.db")], "is not an ase.db database")
+
+
 def test_every_option_has_help_with_its_default():
     parser = cli.build_parser()
     for name, sub in parser._subparsers._group_actions[0].choices.items():
