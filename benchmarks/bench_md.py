@@ -71,7 +71,7 @@ def main(quick=False):
     for nu in (0.25, 0.35):
         atoms = scene(network, nu)
         dt_max = largest_stable_dt(atoms)
-        for dt in ((0.1, 1.0) if quick else (0.05, 0.1, 0.2, 0.5, 0.8, 1.0)):
+        for dt in ((0.1, 1.0) if quick else (0.05, 0.1, 0.2, 0.5, 0.8, 1.0, 1.2, 1.5)):
             worst, final, kin = ring(network, nu, dt, 20.0 if quick else 100.0)
             print(f"{nu:5.2f} {atoms.calc.D:7.4f} {dt_max:14.3f} {dt:6.2f} {worst:11.3g} {final:15.3g} {kin:10.3g}")
     print("\nBFGS's cost (dense 3N x 3N update and eigendecomposition per step), same scene, nu = 0.25")
