@@ -45,8 +45,9 @@ def run(env, *args):
                           cwd=ROOT / "tests").stdout
 
 
-def test_ase_reads_network_files_and_finds_the_calculator(env, network_file):
+def test_ase_reads_lists_and_converts_network_files(env, network_file, tmp_path):
     network, path = network_file
+    traj = tmp_path / "net.traj"
     script = f"""
 import sys
 import ase.io
@@ -60,18 +61,17 @@ assert abs(atoms.get_forces()).max() < 1e-12  # the saved rest state
 from ase.gui.images import Images
 images = Images()
 images.read([{str(path)!r}])
-print("ok", len(atoms), len(images))
+print("read", len(atoms), len(images))
+from ase.cli.main import main
+main(args=["convert", {str(path)!r}, {str(traj)!r}])
+main(args=["info", "--plugins"])
 """
-    assert run(env, "-c", script).split() == ["ok", str(len(network)), "1"]
-
-
-def test_ase_cli_lists_and_converts(env, network_file, tmp_path):
-    network, path = network_file
-    listing = run(env, "-m", "ase", "info", "--plugins")
-    assert "ase_msm" in listing and "msm-network" in listing
-    run(env, "-m", "ase", "convert", str(path), str(tmp_path / "net.traj"))
+    out = run(env, "-c", script)
+    assert out.splitlines()[0].split() == ["read", str(len(network)), "1"]
+    listing = out[out.index("ase_msm"):]  # ASE lists the package with the format it provides
+    assert "IOFormatPlugin" in listing.split("\n\n\n")[0] and "msm-network" in listing
     from ase.io import read
 
-    frame = read(tmp_path / "net.traj")
+    frame = read(traj)
     assert len(frame) == len(network) and (frame.positions == network.positions).all()
     assert len(frame.constraints[0].index) == int((~network.inner).sum())
