@@ -4,13 +4,7 @@ The names below are imported on first use (PEP 562), so ``import ase_msm`` and t
 plugin hook (``ase_msm.plugin``, loaded whenever ASE reads or writes a file) stay cheap.
 """
 import importlib
-from importlib.metadata import PackageNotFoundError, version as _version
 from typing import TYPE_CHECKING
-
-try:
-    __version__ = _version("ase_msm")  # single source: pyproject.toml
-except PackageNotFoundError:  # running from a source tree that was never installed
-    __version__ = "0+unknown"
 
 _EXPORTS = {
     "ConvergenceError": "solve", "MSMNewton": "solve", "curvature_scale": "solve",
@@ -24,7 +18,19 @@ _MODULES = ("results", "tuning")
 __all__ = sorted([*_EXPORTS, *_MODULES, "__version__"])
 
 
+def _version():
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("ase_msm")  # single source: pyproject.toml
+    except PackageNotFoundError:  # a source tree that was never installed
+        return "0+unknown"
+
+
 def __getattr__(name):
+    if name == "__version__":
+        globals()[name] = _version()
+        return globals()[name]
     if name in _MODULES:
         return importlib.import_module(f".{name}", __name__)
     if name in _EXPORTS:
