@@ -91,10 +91,6 @@ class MSMCalculator(Calculator):
             self._pass = None
         return changed
 
-    def todict(self, skip_default: bool = True) -> dict:
-        """The parameters as plain values (the spring table as arrays): enough to rebuild."""
-        return super().todict(skip_default=skip_default)
-
     def __repr__(self) -> str:
         material = "" if self.material is None else f", material={self.material!r}"
         volume = "cell" if self.volume is None else f"{self.volume:.6g}"
