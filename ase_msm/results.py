@@ -14,7 +14,7 @@ A row holds
     and stress that the MSMCalculator gives at that state, as a SinglePointCalculator;
   * key-value pairs: ``scene``, ``variant``, ``seed``, ``cutoff``, ``nodes``, ``springs``,
     ``material_K``, ``material_nu``, ``material_C`` (when a material is given) and ``D``,
-    then ``metrics``: every finite real-number, string or bool entry of the dict, nested dicts
+    ``stress_volume`` (when the calculator has ``volume=`` set), then ``metrics``: every finite real-number, string or bool entry of the dict, nested dicts
     flattened with ``_`` (``{"times": {"relax": 1.2}}`` -> ``times_relax``).  Keys that
     ase.db reserves or that are element symbols (``fmax``, ``S``) get a ``metric_``
     prefix; array entries go to ``data["arrays"]``; other objects are left out;
@@ -38,7 +38,8 @@ from .material import Material
 from .network import Network
 from .springs import SpringTable
 
-KEYS = ("scene", "variant", "seed", "cutoff", "nodes", "springs", "material_K", "material_nu", "material_C", "D")
+KEYS = ("scene", "variant", "seed", "cutoff", "nodes", "springs", "material_K", "material_nu", "material_C", "D",
+        "stress_volume")
 
 
 def _database(db) -> Database:
@@ -69,7 +70,7 @@ def write_row(db, network: Network, springs: SpringTable, atoms: Atoms, material
     """Write the state ``atoms`` of ``network`` with ``springs`` as one row; returns its id.
 
     Give ``material`` or ``D`` (default: those of ``atoms.calc`` if it is an
-    MSMCalculator).  The energy, forces and stress are evaluated here with a fresh
+    MSMCalculator, whose ``volume`` is kept in any case).  The energy, forces and stress are evaluated here with a fresh
     MSMCalculator, so they belong to exactly the stored table and dispersion.
     """
     if material is None and D is None:
@@ -81,8 +82,9 @@ def write_row(db, network: Network, springs: SpringTable, atoms: Atoms, material
     if len(atoms) != len(network) or springs.n_nodes != len(network):
         raise ValueError(f"atoms ({len(atoms)}), network ({len(network)}) and springs ({springs.n_nodes}) "
                          "must have the same number of nodes")
+    volume = atoms.calc.volume if isinstance(atoms.calc, MSMCalculator) else None
     state = atoms.copy()
-    state.calc = MSMCalculator(springs, material=material, D=D)
+    state.calc = MSMCalculator(springs, material=material, D=D, volume=volume)
     results = dict(energy=state.get_potential_energy(), forces=state.get_forces(apply_constraint=False),
                    stress=state.get_stress())
     state.calc = SinglePointCalculator(state, **results)
@@ -90,6 +92,8 @@ def write_row(db, network: Network, springs: SpringTable, atoms: Atoms, material
                  D=float(material.D if material is not None else D))
     if material is not None:
         pairs.update(material_K=material.K, material_nu=material.nu, material_C=material.C)
+    if volume is not None:
+        pairs["stress_volume"] = volume
     pairs.update({k: v for k, v in dict(scene=scene, variant=variant, seed=seed).items() if v is not None})
     extra, arrays = flat_metrics(metrics or {})
     pairs.update(extra)
@@ -118,9 +122,9 @@ def read_row(db, selection=None, **query) -> tuple[Network, SpringTable, Atoms]:
     network = Network(data["reference_positions"], springs, data["box"], data["cutoff"], data["inner"])
     atoms = row.toatoms()
     atoms.set_array("inner", network.inner.astype(np.int8))
+    volume = row.get("stress_volume")
     if "material_C" in row:
-        calc = MSMCalculator(springs, material=Material(C=row.material_C, D=row.D))
+        atoms.calc = MSMCalculator(springs, material=Material(C=row.material_C, D=row.D), volume=volume)
     else:
-        calc = MSMCalculator(springs, D=row.D)
-    atoms.calc = calc
+        atoms.calc = MSMCalculator(springs, D=row.D, volume=volume)
     return network, springs, atoms

@@ -67,29 +67,30 @@ def main(quick=False):
     network = random_network(seed=1)
     print(f"paper cube: {network}; masses 1 amu (ASE's mass of 'X')")
     print("\nVelocity Verlet from the 1 % expanded state at rest, 100 fs")
-    print(f"{'nu':>5} {'D':>7} {'2/omega_max fs':>14} {'dt fs':>6} {'max|dE| eV':>11} {'E(100fs)-E0 eV':>15} {'max KE eV':>10}")
+    print(f"{'nu':>5} {'D':>7} {'2/omega_max fs':>14} {'dt fs':>6} {'max|dE| eV':>11} "
+          f"{'E(100fs)-E0 eV':>15} {'max KE eV':>10}")
     for nu in (0.25, 0.35):
         atoms = scene(network, nu)
         dt_max = largest_stable_dt(atoms)
         for dt in ((0.1, 1.0) if quick else (0.05, 0.1, 0.2, 0.5, 0.8, 1.0, 1.2, 1.5)):
             worst, final, kin = ring(network, nu, dt, 20.0 if quick else 100.0)
             print(f"{nu:5.2f} {atoms.calc.D:7.4f} {dt_max:14.3f} {dt:6.2f} {worst:11.3g} {final:15.3g} {kin:10.3g}")
-    print("\nBFGS's cost (dense 3N x 3N update and eigendecomposition per step), same scene, nu = 0.25")
-    print(f"{'optimizer':>28} {'nodes':>6} {'steps':>6} {'s':>7} {'s/step':>7}")
-    for side in ((5.0,) if quick else (5.0, 10.0)):
+    print("\nOptimizers and BFGS's cost (a dense 3N x 3N eigendecomposition per step), same scene, nu = 0.25")
+    print(f"{'optimizer':>28} {'nodes':>6} {'steps':>6} {'s':>7} {'s/step':>7}   (fmax 1e-6 eV/Å, <= 3000 steps)")
+    for side in ((4.0,) if quick else (5.0, 10.0)):
         small = random_network(box=(side,) * 3, seed=1)
-        for name in ("FIRE", "LBFGS(alpha=curvature_scale)", "BFGS(alpha=curvature_scale)", "ODE12r", "MSMNewton"):
-            if name.startswith("BFGS") and side > 5.0:
-                continue  # a dense (3N)^2 matrix: 20 GB-steps on the paper cube
+        for optimizer, scaled in ((FIRE, False), (LBFGS, True), (BFGS, True), (ODE12r, False), (MSMNewton, False)):
+            if optimizer is BFGS and side > 5.0:
+                continue  # a dense (3N)^2 matrix: 3.4 GB on the paper cube
             atoms = scene(small, 0.25)
-            kwargs = {"alpha": curvature_scale(atoms)} if "alpha" in name else {}
-            opt = {"FIRE": FIRE, "ODE12r": ODE12r, "MSMNewton": MSMNewton}.get(name.split("(")[0]) or \
-                {"LBFGS": LBFGS, "BFGS": BFGS}[name.split("(")[0]]
+            kwargs = {"alpha": curvature_scale(atoms)} if scaled else {}
+            name = optimizer.__name__ + ("(alpha=curvature_scale)" if scaled else "")
             t0 = time.perf_counter()
-            o = opt(atoms, logfile=None, **kwargs)
-            o.run(fmax=1e-6, steps=3000)
+            opt = optimizer(atoms, logfile=None, **kwargs)
+            converged = opt.run(fmax=1e-6, steps=3000)
             seconds = time.perf_counter() - t0
-            print(f"{name:>28} {len(small):6d} {o.nsteps:6d} {seconds:7.2f} {seconds / max(o.nsteps, 1):7.4f}")
+            print(f"{name:>28} {len(small):6d} {opt.nsteps:6d} {seconds:7.2f} {seconds / max(opt.nsteps, 1):7.4f}"
+                  + ("" if converged else "  not converged"))
 
 
 if __name__ == "__main__":

@@ -49,9 +49,12 @@ def test_D_only_row_and_selection(tmp_path, state):
     network, springs, _, atoms = state
     db = tmp_path / "r.db"
     results.write_row(db, network, springs, atoms, D=0.1, variant="a")
+    atoms = atoms.copy()
+    atoms.calc = MSMCalculator(springs, D=-0.2, volume=50.0)
     results.write_row(db, network, springs, atoms, D=-0.2, variant="b")
     _, _, atoms_b = results.read_row(db, "variant=b")
-    assert atoms_b.calc.material is None and atoms_b.calc.D == -0.2
+    assert atoms_b.calc.material is None and atoms_b.calc.D == -0.2 and atoms_b.calc.volume == 50.0
+    assert np.array_equal(atoms_b.get_stress(), atoms.get_stress())
     with pytest.raises(ValueError, match="more than one row"):
         results.read_row(db, "D<1")
     with pytest.raises(ValueError, match="no row"):
