@@ -66,14 +66,15 @@ def main(quick=False):
     print(f"machine: {machine()}; OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}")
     network = random_network(seed=1)
     print(f"paper cube: {network}; masses 1 amu (ASE's mass of 'X')")
-    print("\nVelocity Verlet from the 1 % expanded state at rest, 100 fs")
+    total = 20.0 if quick else 100.0
+    print(f"\nVelocity Verlet from the 1 % expanded state at rest, {total:g} fs")
     print(f"{'nu':>5} {'D':>7} {'2/omega_max fs':>14} {'dt fs':>6} {'max|dE| eV':>11} "
-          f"{'E(100fs)-E0 eV':>15} {'max KE eV':>10}")
+          f"{'E(end)-E0 eV':>15} {'max KE eV':>10}")
     for nu in (0.25, 0.35):
         atoms = scene(network, nu)
         dt_max = largest_stable_dt(atoms)
         for dt in ((0.1, 1.0) if quick else (0.05, 0.1, 0.2, 0.5, 0.8, 1.0, 1.2, 1.5)):
-            worst, final, kin = ring(network, nu, dt, 20.0 if quick else 100.0)
+            worst, final, kin = ring(network, nu, dt, total)
             print(f"{nu:5.2f} {atoms.calc.D:7.4f} {dt_max:14.3f} {dt:6.2f} {worst:11.3g} {final:15.3g} {kin:10.3g}")
     print("\nOptimizers and BFGS's cost (a dense 3N x 3N eigendecomposition per step), same scene, nu = 0.25")
     print(f"{'optimizer':>28} {'nodes':>6} {'steps':>6} {'s':>7} {'s/step':>7}   (fmax 1e-6 eV/Å, <= 3000 steps)")
