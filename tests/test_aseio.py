@@ -1,0 +1,35 @@
+"""The msm-network reader and writer (ase_msm.aseio) called directly; ASE's discovery is in test_plugin."""
+import numpy as np
+import pytest
+
+from ase_msm import Material, MSMCalculator, Network
+from ase_msm.aseio import read_msm_network, write_msm_network
+
+
+def test_round_trip_keeps_network_and_dispersion(tmp_path, small_random):
+    path = tmp_path / "net.npz"
+    small_random.save(path)
+    atoms = read_msm_network(str(path))
+    assert atoms.info == {"msm_cutoff": small_random.cutoff, "msm_D": 0.0}  # no D stored: plain springs
+    atoms.calc.material = Material(K=100.0, nu=0.3)
+    atoms.positions *= 1.01
+    write_msm_network(str(tmp_path / "moved.npz"), atoms)
+    again = read_msm_network(str(tmp_path / "moved.npz"))
+    assert again.info["msm_D"] == Material(K=100.0, nu=0.3).D
+    assert np.array_equal(again.positions, atoms.positions)
+    assert np.array_equal(again.calc.springs.pairs_p2, small_random.springs.pairs_p2)
+    assert np.array_equal(again.calc.springs.rest_length_p, small_random.springs.rest_length_p)
+    assert np.array_equal(again.get_array("inner"), atoms.get_array("inner"))
+    assert len(Network.load(tmp_path / "moved.npz")) == len(small_random)
+
+
+def test_writer_and_save_refuse_what_they_cannot_store(tmp_path, small_random):
+    atoms = small_random.atoms
+    with pytest.raises(ValueError, match="needs atoms whose calc is an MSMCalculator"):
+        write_msm_network(str(tmp_path / "a.npz"), atoms)
+    atoms.calc = MSMCalculator(small_random.springs, D=0.0)
+    with pytest.raises(ValueError, match="msm_cutoff"):
+        write_msm_network(str(tmp_path / "a.npz"), atoms)
+    with pytest.raises(ValueError, match="D=1.5 is outside"):
+        small_random.save(tmp_path / "b.npz", D=1.5)
+    assert not any(tmp_path.iterdir())
