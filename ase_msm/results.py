@@ -15,15 +15,17 @@ A row holds
   * key-value pairs: ``scene``, ``variant``, ``seed``, ``cutoff``, ``nodes``, ``springs``,
     ``material_K``, ``material_nu``, ``material_C`` (when a material is given) and ``D``,
     ``stress_volume`` (when the calculator has ``volume=`` set), then ``metrics``: every finite real-number, string or bool entry of the dict, nested dicts
-    flattened with ``_`` (``{"times": {"relax": 1.2}}`` -> ``times_relax``).  Keys that
+    flattened with ``_`` (``{"times": {"relax": 1.2}}`` -> ``times_relax``; dataclasses such
+    as a TuningReport likewise: ``tuning_iterations``).  Keys that
     ase.db reserves or that are element symbols (``fmax``, ``S``) get a ``metric_``
-    prefix; array entries go to ``data["arrays"]``; other objects are left out;
+    prefix; arrays and lists of numbers go to ``data["arrays"]``; other objects are left out;
   * ``data``: the spring table (``pairs``, ``stiffness``, ``rest_length``, ``n_nodes``) and
     the network (``reference_positions``, ``inner``, ``box``, ``cutoff``).
 
 Each row is written in its own transaction (``with db:``): a run that fails or is
 interrupted leaves the database readable, holding the rows of the states that finished.
 """
+import dataclasses
 import numbers
 
 import numpy as np
@@ -51,6 +53,10 @@ def flat_metrics(metrics: dict, prefix: str = "") -> tuple[dict, dict]:
     pairs, arrays = {}, {}
     for key, value in metrics.items():
         key = f"{prefix}{key}"
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):  # e.g. a TuningReport
+            value = {field.name: getattr(value, field.name) for field in dataclasses.fields(value)}
+        if isinstance(value, (list, tuple)) and value and all(isinstance(v, numbers.Real) for v in value):
+            value = np.asarray(value, dtype=np.float64)
         if isinstance(value, dict):
             sub_pairs, sub_arrays = flat_metrics(value, f"{key}_")
             pairs.update(sub_pairs)

@@ -8,6 +8,7 @@ from ase.db import connect
 
 from ase_msm import Material, MSMCalculator, random_network, results
 from ase_msm.scenes import expand
+from ase_msm.tuning import TuningReport
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +25,9 @@ def state():
 
 def test_round_trip_is_bit_for_bit(tmp_path, state):
     network, springs, material, atoms = state
-    metrics = dict(steps=3, converged=True, fmax=1e-9, times=dict(relax=0.25), profile=np.linspace(0, 1, 5))
+    tuning = TuningReport("kL-tune", s_kl=[0.1, 0.001], iterations=7, stop_reason="target")
+    metrics = dict(steps=3, converged=True, fmax=1e-9, times=dict(relax=0.25), profile=np.linspace(0, 1, 5),
+                   tuning=tuning, atoms=atoms)
     row_id = results.write_row(tmp_path / "r.db", network, springs, atoms, scene="cube", variant="kL-tune",
                                seed=3, metrics=metrics)
     net2, springs2, atoms2 = results.read_row(tmp_path / "r.db", row_id)
@@ -42,6 +45,8 @@ def test_round_trip_is_bit_for_bit(tmp_path, state):
     assert (row.scene, row.variant, row.seed, row.steps, row.times_relax) == ("cube", "kL-tune", 3, 3, 0.25)
     assert row.metric_fmax == 1e-9  # 'fmax' is reserved by ase.db
     assert np.array_equal(row.data.arrays["profile"], metrics["profile"])
+    assert (row.tuning_iterations, row.tuning_stop_reason) == (7, "target")
+    assert np.array_equal(row.data.arrays["tuning_s_kl"], tuning.s_kl) and "atoms" not in row.data.arrays
     assert row.material_K == pytest.approx(100.0) and row.D == material.D
 
 
