@@ -241,3 +241,23 @@ def test_write_frames_refuses_unknown_formats(small_random, tmp_path):
     with pytest.raises(ValueError, match="no frames"):
         write_frames(tmp_path / "a.xyz", [])
     assert not list(tmp_path.iterdir())
+
+
+def test_expansive_springs_are_drawn_red(lattice, tmp_path):
+    """Compressed in x, the lattice's x springs push (direct > 0): the picture is red where
+    they are; stretched, the same springs pull and turn blue."""
+    from matplotlib.image import imread
+
+    material = Material(K=100.0, nu=0.25)
+    counts = {}
+    for strain in (-0.05, 0.05):
+        atoms = lattice.atoms
+        atoms.calc = MSMCalculator(lattice.with_stiffness(material), material=material)
+        atoms.positions[:, 0] *= 1.0 + strain
+        path = sv.plot_spring_slab(atoms, sv.spring_force_parts(atoms)["direct_p"], tmp_path / f"{strain}.png")
+        rgb = imread(path)[..., :3]
+        red = np.count_nonzero(rgb[..., 0] > rgb[..., 2] + 0.3)
+        blue = np.count_nonzero(rgb[..., 2] > rgb[..., 0] + 0.3)
+        counts[strain] = red, blue
+    assert counts[-0.05][0] > 5 * counts[-0.05][1]
+    assert counts[0.05][1] > 5 * counts[0.05][0]
