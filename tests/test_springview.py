@@ -12,7 +12,6 @@ from ase_msm import springview as sv
 from ase_msm.files import write_atomically, write_frames
 
 from conftest import jiggle, strained
-from gui_colours import gui_colours
 
 
 def jiggled(network, nu, strain=0.01, noise=0.02):
@@ -115,6 +114,13 @@ def test_atomic_writer_leaves_nothing_on_failure(tmp_path):
     assert os.stat(path).st_mode & 0o777 == 0o666 & ~mask
     with pytest.raises(FileNotFoundError, match="does not exist"):
         write_atomically(tmp_path / "no" / "x.txt", print)
+
+
+def gui_colours(atoms, key):
+    pytest.importorskip("tkinter", reason="ase gui's colour code imports tkinter")
+    from gui_colours import gui_colours as colours
+
+    return colours(atoms, key)
 
 
 def colourable(atoms):
