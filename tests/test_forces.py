@@ -169,8 +169,7 @@ def test_changes_recompute(small_random):
         change()
         assert calls_during(atoms.get_forces) == 1
         assert calls_during(atoms.get_forces) == 0
-    calc.arrays = calc.arrays.replace(stiffness=2.0 * calc.arrays.k_p)
-    calc.results.clear()  # a table swapped in without reset: the pass is not reused
+    calc.springs = calc.springs.replace(stiffness=2.0 * calc.springs.stiffness_p)  # the pass is not reused
     assert np.allclose(atoms.get_forces(apply_constraint=False), 2.0 * f0, rtol=1e-12, atol=1e-15)
     calc.min_length_ratio = 0.99
     calc.reset()
