@@ -83,7 +83,7 @@ def _pass_2(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, share_n, lo, hi, f_n3, S_p, 
 def _node_energy(J_n, inv_degree_n, kl2_sum_n, D, share_n, n):
     """Node n's dispersive energy J_n^2 / (D b_n <k L0^2>_n); sets share_n[n] = J_n / b_n."""
     share_n[n] = J_n[n] * inv_degree_n[n]
-    return J_n[n] * J_n[n] / (D * kl2_sum_n[n]) if kl2_sum_n[n] > 0.0 else 0.0
+    return (J_n[n] / D) * J_n[n] / kl2_sum_n[n] if kl2_sum_n[n] > 0.0 else 0.0  # J / D first: no underflow
 
 
 @numba.njit(inline="always")
