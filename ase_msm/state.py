@@ -12,9 +12,10 @@ from ase.calculators.calculator import all_changes, equal
 from numba import types
 
 _F1 = types.Array(types.float64, 1, "C", readonly=True)
+_I1 = types.Array(types.int64, 1, "C", readonly=True)
 
 
-@numba.njit(types.boolean(_F1, _F1, types.float64), cache=True)
+@numba.njit([types.boolean(_F1, _F1, types.float64), types.boolean(_I1, _I1, types.float64)], cache=True)
 def _differ(a, b, tol):
     """True when some |a_i - b_i| > tol (NaN differs from everything, inf equals itself)."""
     for i in range(a.size):
@@ -26,10 +27,8 @@ def _differ(a, b, tol):
 def _same(a, b, tol):
     if a.shape != b.shape:
         return False
-    if a.dtype == np.float64 and b.dtype == np.float64 and a.flags.c_contiguous and b.flags.c_contiguous:
+    if a.dtype == b.dtype and a.dtype in (np.float64, np.int64) and a.flags.c_contiguous and b.flags.c_contiguous:
         return not _differ(a.reshape(-1), b.reshape(-1), tol)
-    if a.dtype.kind in "biu" and b.dtype.kind in "biu":  # integers: within tol < 1 means equal
-        return np.array_equal(a, b)
     return equal(a, b, atol=tol)
 
 
