@@ -99,7 +99,7 @@ class KernelPass:
         self.forces, self.S_p, self.L_p, self.J_n = np.empty((n, 3)), np.empty(P), np.empty(P), np.empty(n)
         self.virial = np.empty(6)
         self.node_virials = np.empty((n, 6)) if node_virials else None
-        function = kernel.TWO_PASS[arrays.D != 0.0, self.node_virials is not None]
+        function = kernel.two_pass(arrays.D != 0.0, node_virials)
         if threaded and not node_virials:
             function = kernel.two_pass_threaded()
         self.energy, gap, check = function(x_n3, *arrays.kernel_inputs, self.collapse, self.forces, self.S_p, self.L_p,

@@ -12,8 +12,8 @@ or infinite position makes the energy or the virial non-finite (a NaN position a
 isolated node too: x (x) f = NaN * 0).  The caller looks closer only when one of these
 says so, and raises.
 
-Four entry points ``TWO_PASS[dispersive, per_node]``, so that no flag
-is tested inside the loops; each is compiled once, eagerly, for the explicit
+Four entry points ``two_pass(dispersive, per_node)``, so that no flag is tested
+inside the loops; each is compiled once (at its first use) for the explicit
 ``SIGNATURE``.  Its read-only input types accept writable arrays too, so read-only
 spring tables and writable positions share one compiled version.  ``two_pass_threaded()``
 runs the same on numba's threads (contiguous spring chunks with private force buffers);
@@ -199,8 +199,12 @@ def _entry(dispersive, per_node):
     return numba.njit(SIGNATURE, cache=True, error_model="numpy")(two_pass)
 
 
-# TWO_PASS[dispersive, per_node](x_n3, ..., node_virial_n6) -> (energy, min_p L_p - collapse L0_p, a finiteness check)
-TWO_PASS = {(d, n): _entry(d, n) for d in (False, True) for n in (False, True)}
+@functools.cache
+def two_pass(dispersive, per_node):
+    """The entry point for (D != 0, per-node virials), compiled or loaded from the cache at
+    its first use: two_pass(...)(x_n3, ..., node_virial_n6) -> (energy,
+    min_p L_p - collapse L0_p, a finiteness check)."""
+    return _entry(bool(dispersive), bool(per_node))
 
 
 def _two_pass_threaded(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,

@@ -46,7 +46,7 @@ out["get_stresses 1"] = time.perf_counter() - t
 t = time.perf_counter()
 MSMNewton(atoms, logfile=None).run(fmax=1e-6)
 out["MSMNewton 1"] = time.perf_counter() - t
-out["signatures"] = sorted({len(f.signatures) for f in kernel.TWO_PASS.values()})
+out["signatures"] = sorted({len(kernel.two_pass(d, n).signatures) for d in (0, 1) for n in (0, 1)})
 print(json.dumps(out))
 """
 

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from matscipy.numerical import numerical_forces, numerical_hessian, numerical_stress
 
-from ase_msm import Material, MSMCalculator, SpringCollapseError
+from ase_msm import Material, MSMCalculator, SpringCollapseError, kernel
 from ase_msm.forces import KernelPass, SpringArrays, compiled_kernel, energy, reference_kernel, spring_virials
 from ase_msm.scenes import expand, uniform_expansion_theory
 
@@ -56,6 +56,20 @@ def test_compiled_matches_reference(paper_cube, D):
     node_n6 = np.stack([np.bincount(arrays.a_p, half_p6[:, c], arrays.n_nodes)
                         + np.bincount(arrays.b_p, half_p6[:, c], arrays.n_nodes) for c in range(6)], axis=1)
     assert np.abs(out.node_virials - node_n6).max() <= 1e-12 * np.abs(node_n6).max()
+
+
+def test_each_kernel_is_compiled_once(small_random):
+    """Read-only spring arrays with writable or read-only positions: one signature each."""
+    x = small_random.positions * 1.01
+    frozen = x.copy()
+    frozen.setflags(write=False)
+    for D in (0.0, 0.3):
+        arrays = SpringArrays(small_random.springs, D)
+        assert not arrays.k_p.flags.writeable and not arrays.replace(stiffness=arrays.k_p).k_p.flags.writeable
+        for node_virials in (False, True):
+            forces = [KernelPass(y, arrays, 0.0, node_virials).forces for y in (x, frozen)]
+            assert np.array_equal(*forces)
+            assert len(kernel.two_pass(D != 0.0, node_virials).signatures) == 1
 
 
 @pytest.mark.slow  # compiles the parallel kernel (about a minute); the serial one is checked above
