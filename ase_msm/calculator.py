@@ -163,6 +163,7 @@ class MSMCalculator(Calculator):
         last = self._pass
         if (system_changes or last is None or last.arrays is not self.arrays or last.collapse != self.min_length_ratio
                 or (node_virials and last.node_virials is None)):
+            last = None  # the old pass goes before the new one is allocated: its memory is reused
             last = self._evaluate(node_virials)
         self.results.update(energy=last.energy, free_energy=last.energy, forces=last.forces)
         volume = self._volume(self.atoms) if "stress" in properties or node_virials else self._volume_or_none()

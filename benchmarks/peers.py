@@ -8,7 +8,8 @@ one bond type per spring, atoms in the network's order (see lammps_setup.py).
 Force rows, interleaved in one process, best of ``--repeat`` batches of ~0.2 s each:
   kernel D=0 / D=0.3   ase_msm.forces.KernelPass (forces, energy, virial in one call)
   get_forces           atoms.get_forces() after moving one node (ASE's change detection,
-                       the copy, FixAtoms included)
+                       the copy, FixAtoms included); likewise get_stress(), get_forces()
+                       then get_stress() (one kernel call), and get_stresses()
   threaded kernel      (--threads) the same on numba's threads (wall time; the others
                        count the CPU time of the calling thread, which a busy machine's
                        waits do not inflate)
@@ -17,7 +18,7 @@ Force rows, interleaved in one process, best of ``--repeat`` batches of ~0.2 s e
 Relaxation rows: LAMMPS `minimize` (cg) to ftol = tol * F_s (2-norm of the force vector),
 then MSMNewton to the max|F| LAMMPS reached; best of ``--relax-repeat``.
 
-Run: python benchmarks/peers.py [--sides 10 20 30] [--repeat 7] [--relax-repeat 3] [--threads]
+Run: python benchmarks/peers.py [--sides 10 20 30] [--repeat 7] [--relax-repeat 3] [--threads] [--no-relax]
 """
 import argparse
 import os
@@ -77,15 +78,18 @@ class Body:
         expand(atoms, 0.01)
         return atoms
 
-    def get_forces(self):
+    def get_forces(self, method="get_forces"):
         self.atoms.positions[0, 0] += 1e-12  # a change ASE must see: every call recomputes
-        return self.atoms.get_forces()
+        return getattr(self.atoms, method)()
 
     def force_rows(self):
         """{row: best seconds per evaluation}, the rows interleaved."""
         rows = {"kernel D=0": lambda: KernelPass(self.x_n3, self.arrays[0.0]),
                 "kernel D=0.3": lambda: KernelPass(self.x_n3, self.arrays[0.3]),
-                "atoms.get_forces() D=0": self.get_forces}
+                "atoms.get_forces() D=0": self.get_forces,
+                "atoms.get_stress() D=0": lambda: self.get_forces("get_stress"),
+                "get_forces() + get_stress() D=0": lambda: (self.get_forces(), self.atoms.get_stress()),
+                "atoms.get_stresses() D=0": lambda: self.get_forces("get_stresses")}
         clocks = dict.fromkeys(rows, time.thread_time)
         if self.threads:
             for D in (0.0, 0.3):
@@ -149,6 +153,7 @@ def main():
     parser.add_argument("--relax-repeat", type=int, default=3)
     parser.add_argument("--ftol", type=float, default=1e-6, help="LAMMPS ftol in units of F_s")
     parser.add_argument("--threads", action="store_true", help="add the threaded kernel rows")
+    parser.add_argument("--no-relax", action="store_true", help="force rows only")
     args = parser.parse_args()
     print(f"machine: {machine()}; OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')} "
           f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')} numba threads {numba.get_num_threads()}")
@@ -161,14 +166,14 @@ def main():
             print(f"  LAMMPS rows skipped: the lammps package does not load here ({body.lammps_error}); "
                   f"pip install lammps mpich (see benchmarks/lammps_setup.py)")
         best = body.force_rows()
-        print(f"  {'force evaluation':<34} {'ms':>8} {'ns/spring':>9} {'/ LAMMPS':>8} {'/ kernel':>8}")
+        print(f"  {'force evaluation':<34} {'ms':>8} {'ns/spring':>9} {'/ LAMMPS':>8} {'/ kernel':>8} {'/ get_forces':>12}")
         for name, seconds in best.items():
             ratio = f"{seconds / best['LAMMPS']:8.2f}" if "LAMMPS" in best else f"{'-':>8}"
             print(f"  {name:<34} {1e3 * seconds:8.3f} {1e9 * seconds / len(body.springs):9.2f} {ratio} "
-                  f"{seconds / best['kernel D=0']:8.2f}", flush=True)
-        body.newton(1e-4)  # compile outside the timings
-        if body.lmp is None:
+                  f"{seconds / best['kernel D=0']:8.2f} {seconds / best['atoms.get_forces() D=0']:12.2f}", flush=True)
+        if body.lmp is None or args.no_relax:
             continue
+        body.newton(1e-4)  # compile outside the timings
         lammps = [body.lammps_minimize(args.ftol) for _ in range(args.relax_repeat)]
         reached = max(run[1] for run in lammps)
         newton = [body.newton(reached) for _ in range(args.relax_repeat)]
