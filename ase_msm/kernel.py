@@ -103,7 +103,12 @@ def _body(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, colla
             energy += _node_energy(J_n, inv_degree_n, kl2_sum_n, D, share_n, n)
         _pass_2(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, share_n, 0, P, f_n3, S_p, L_p, virial_6, node_virial_n6,
                 per_node)
-    if not per_node:
+    if per_node:
+        for n in range(node_virial_n6.shape[0]):  # each spring's whole virial went to both nodes: halve
+            for c in range(6):
+                node_virial_n6[n, c] *= 0.5
+                virial_6[c] += node_virial_n6[n, c]
+    else:
         _node_virial(x_n3, f_n3, virial_6)
     return energy, gap, energy + virial_6.sum()
 
@@ -159,15 +164,20 @@ def scatter_pair(out_n3, a, b, g0, g1, g2):
 
 @numba.njit(inline="always")
 def _add_spring(f_n3, node_virial_n6, virial_6, a, b, s, dx, dy, dz, per_node):
-    """Forces -s d at a, +s d at b (s = S / L, d = x_b - x_a); with ``per_node`` the virial too."""
+    """Forces -s d at a, +s d at b (s = S / L, d = x_b - x_a); with ``per_node`` the
+    spring's virial to each node (``_body`` halves them)."""
     gx, gy, gz = s * dx, s * dy, s * dz
     scatter_pair(f_n3, a, b, gx, gy, gz)
     if per_node:
-        w = (-gx * dx, -gy * dy, -gz * dz, -gy * dz, -gx * dz, -gx * dy)
-        for c in range(6):
-            virial_6[c] += w[c]
-            node_virial_n6[a, c] += 0.5 * w[c]
-            node_virial_n6[b, c] += 0.5 * w[c]
+        w0, w1, w2 = -gx * dx, -gy * dy, -gz * dz
+        w3, w4, w5 = -gy * dz, -gx * dz, -gx * dy
+        for n in (a, b):
+            node_virial_n6[n, 0] += w0
+            node_virial_n6[n, 1] += w1
+            node_virial_n6[n, 2] += w2
+            node_virial_n6[n, 3] += w3
+            node_virial_n6[n, 4] += w4
+            node_virial_n6[n, 5] += w5
 
 
 @numba.njit(inline="always")
