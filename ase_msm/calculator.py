@@ -1,6 +1,6 @@
 """MSMCalculator: the two-pass dispersive spring model as an ASE calculator.
 
-Forces come from ``forces.compiled_kernel`` (Section 3).  They are conservative only
+Forces come from ``forces.KernelPass`` (Section 3).  They are conservative only
 for D = 0 or where k L0^2 is the same for all springs of each node; otherwise the
 reported energy is a diagnostic, not a potential (see ``ase_msm.forces``), and an
 optimizer that line-searches on it can stall.  Use FIRE, LBFGS (no line search, with

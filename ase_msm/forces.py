@@ -16,8 +16,10 @@ to first order in the strain).  With that reading the forces derive from the ene
 
 whenever k L0^2 is the same for all springs of each node (or D = 0).  Otherwise the
 forces are *not* the gradient of any energy (their Jacobian is not symmetric) and E
-is only a report.  ``compiled_kernel`` (numba) and ``reference_kernel`` (numpy)
-compute the same thing; the tests check one against the other.
+is only a report.  ``KernelPass`` (the compiled loops of ``ase_msm.kernel``: forces,
+energy and virial in one call) and ``reference_kernel`` (numpy, with ``energy`` and
+``spring_virials``) compute the same thing; the tests check one against the other.
+``compiled_kernel`` is ``KernelPass`` as a tuple, raising on non-finite positions.
 """
 import copy
 import functools
