@@ -4,8 +4,8 @@ Pass 1 over the springs gives lengths, the direct forces and the energy (D = 0: 
 the forces); with D != 0 it accumulates J_n and pass 2 redistributes it.  The virial
 comes in the same call: W = -sum_n x_n (x) f_n over the nodes, which equals the spring
 sum -sum_p S_p L_p u_p (x) u_p for pairwise central forces in a non-periodic body, at
-the cost of N instead of P terms.  The variant ``*_nodes`` instead accumulates each
-spring's virial half to each of its nodes (ASE's ``stresses``) and sums those.
+the cost of N instead of P terms.  The per-node variant instead gives each spring's
+virial half to each of its nodes (ASE's ``stresses``) and sums those.
 
 No test inside the loops: the call returns the smallest L_p - collapse L0_p, and a NaN
 or infinite position makes the energy or the virial non-finite (a NaN position at an
@@ -103,14 +103,16 @@ def _body(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, colla
             energy += _node_energy(J_n, inv_degree_n, kl2_sum_n, D, share_n, n)
         _pass_2(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, share_n, 0, P, f_n3, S_p, L_p, virial_6, node_virial_n6,
                 per_node)
+    probe = 0.0  # NaN if any position is not finite (the virial shows it in the other variant)
     if per_node:
         for n in range(node_virial_n6.shape[0]):  # each spring's whole virial went to both nodes: halve
+            probe += (x_n3[n, 0] + x_n3[n, 1] + x_n3[n, 2]) * 0.0
             for c in range(6):
                 node_virial_n6[n, c] *= 0.5
                 virial_6[c] += node_virial_n6[n, c]
     else:
         _node_virial(x_n3, f_n3, virial_6)
-    return energy, gap, energy + virial_6.sum()
+    return energy, gap, energy + virial_6.sum() + probe
 
 
 CHUNKS = 4  # spring chunks of the threaded kernel, each with its own force buffer (>= the threads used)

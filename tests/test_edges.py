@@ -6,7 +6,7 @@ from ase.optimize import FIRE
 from scipy.spatial.transform import Rotation
 
 from ase_msm import Material, MSMCalculator, Network, SpringCollapseError, SpringTable, random_network
-from ase_msm.forces import SpringArrays, compiled_kernel, energy, reference_kernel
+from ase_msm.forces import KernelPass, SpringArrays, compiled_kernel, energy, reference_kernel
 from ase_msm.guards import inverted_springs
 from ase_msm.network import cubic_lattice_network, springs_within
 from ase_msm.scenes import expand, uniaxial_atoms, uniform_expansion_theory
@@ -178,6 +178,8 @@ def test_isolated_and_weak_nodes_in_the_dispersive_pass():
     x[7] = np.nan  # the isolated node: no spring length shows it, the kernel still refuses
     with pytest.raises(ValueError, match="node 7 has a non-finite position"):
         compiled_kernel(x, arrays)
+    for node_virials in (False, True):
+        assert KernelPass(x, arrays, 0.0, node_virials).n_bad
 
 
 # --- bad input ---------------------------------------------------------------------------
