@@ -27,25 +27,29 @@ def _differ(a, b, tol):
 def _same(a, b, tol):
     if a.shape != b.shape:
         return False
-    if a.dtype == b.dtype and a.dtype in (np.float64, np.int64) and a.flags.c_contiguous and b.flags.c_contiguous:
-        return not _differ(a.reshape(-1), b.reshape(-1), tol)
+    if a.dtype == b.dtype and a.dtype.char in "dl" and a.flags.c_contiguous and b.flags.c_contiguous:
+        return not _differ(a.reshape(-1), b.reshape(-1), tol)  # float64 or int64
     return equal(a, b, atol=tol)
+
+
+_ARRAYS = tuple(sorted(set(all_changes) - {"cell", "pbc"}))  # the per-atom arrays ASE compares
 
 
 def system_changes(old, atoms, tol=1e-15, excluded=()):
     """The names in ``all_changes`` that differ between ``old`` (None: all) and ``atoms``."""
     if old is None:
         return list(all_changes)
-    check = set(all_changes) - set(excluded)
     changes = []
-    if "cell" in check and not _same(old.cell.array, atoms.cell.array, tol):
+    if "cell" not in excluded and not _same(old.cell.array, atoms.cell.array, tol):
         changes.append("cell")
-    if "pbc" in check and old.pbc.tolist() != atoms.pbc.tolist():
+    if "pbc" not in excluded and old.pbc.tolist() != atoms.pbc.tolist():
         changes.append("pbc")
-    check -= {"cell", "pbc"}
-    changes += sorted(check & (set(old.arrays) ^ set(atoms.arrays)))
-    changes += [name for name in sorted(check & set(old.arrays) & set(atoms.arrays))
-                if not _same(old.arrays[name], atoms.arrays[name], tol)]
+    old_arrays, new_arrays = old.arrays, atoms.arrays
+    for name in _ARRAYS:
+        if name in excluded or (name not in old_arrays and name not in new_arrays):
+            continue
+        if name not in old_arrays or name not in new_arrays or not _same(old_arrays[name], new_arrays[name], tol):
+            changes.append(name)
     return changes
 
 
