@@ -61,7 +61,7 @@ class SpringArrays:
 
     @functools.cached_property
     def kernel_inputs(self):
-        """The arguments of ``kernel.TWO_PASS`` after the positions (kl2_sum_n is unread for D = 0)."""
+        """The arguments of ``kernel.two_pass(...)`` after the positions (kl2_sum_n is unread for D = 0)."""
         kl2_sum_n = self.kl2_sum_n if self.D != 0.0 else self.inv_degree_n
         return self.a_p, self.b_p, self.k_p, self.L0_p, self.inv_L0_p, self.D, self.inv_degree_n, kl2_sum_n
 

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from matscipy.numerical import numerical_forces, numerical_hessian, numerical_stress
 
-from ase_msm import Material, MSMCalculator, SpringCollapseError, kernel
+from ase_msm import Material, MSMCalculator, SpringCollapseError, SpringTable, kernel
 from ase_msm.forces import KernelPass, SpringArrays, compiled_kernel, energy, reference_kernel, spring_virials
 from ase_msm.scenes import expand, uniform_expansion_theory
 
@@ -52,6 +52,16 @@ def test_compiled_matches_reference(paper_cube, D):
         out = KernelPass(x, arrays, 0.5, node_virials)
         assert out.energy == pytest.approx(energy(arrays, ref[2], ref[3]), rel=1e-12)
         assert np.abs(out.virial - virial_6).max() <= 1e-12 * np.abs(virial_6).max()
+    rng = np.random.default_rng(1)  # the same springs shuffled, some flipped: the same forces and virial
+    order = rng.permutation(len(springs))
+    pairs = springs.pairs_p2[order]
+    flip = rng.random(len(pairs)) < 0.5
+    pairs[flip] = pairs[flip, ::-1]
+    shuffled = SpringArrays(SpringTable(pairs, springs.stiffness_p[order], springs.rest_length_p[order],
+                                        springs.n_nodes), D)
+    other = KernelPass(x, shuffled, 0.5)
+    assert np.abs(other.virial - virial_6).max() <= 1e-12 * np.abs(virial_6).max()
+    assert np.abs(other.forces - out.forces).max() <= 1e-12 * np.abs(out.forces).max()
     half_p6 = 0.5 * virial_p6
     node_n6 = np.stack([np.bincount(arrays.a_p, half_p6[:, c], arrays.n_nodes)
                         + np.bincount(arrays.b_p, half_p6[:, c], arrays.n_nodes) for c in range(6)], axis=1)
