@@ -11,7 +11,7 @@ SCENE.toml`` and ``pareto`` come from ``ase_msm.scenes.cli``.
 import argparse
 import sys
 
-from .cli_args import add_common_options, check_outputs, poisson_ratio, positive_float, quiet, seed, strain
+from .cli_args import add_common_options, check_outputs, database, poisson_ratio, positive_float, quiet, seed, strain
 from .scenes import paper
 from .scenes.cli import add_commands as add_scene_commands
 from .threads import one_blas_thread
@@ -36,7 +36,7 @@ def _young(args):
 def _subcommand(sub, name, help, run, outputs=()):
     parser = sub.add_parser(name, help=help, description=help, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     add_common_options(parser, outputs=bool(outputs))
-    parser.add_argument("--db", default=None, metavar="FILE",
+    parser.add_argument("--db", type=database, default=None, metavar="FILE",
                         help="append one ase.db row per finished state (SQLite for .db; see ase_msm.results)")
     parser.set_defaults(run=run, outputs=("db", *outputs), command_parser=parser)
     return parser

@@ -23,7 +23,7 @@ def balance_score(vector_n3, scale_n, inner_n):
     return float(np.mean(np.sqrt(np.einsum("ij,ij->i", v_u3, v_u3)) / scale_n[use]))
 
 
-def kl_score(network, springs):
+def kl_score(network, springs) -> float:
     """S_kL of Eq. 20: the mean over inner nodes n of |sum_b k_b L_b| / sum_b k_b |L_b|.
 
     L_b is the vector from n to the other node of spring b at the network's positions;

@@ -14,16 +14,18 @@ A row holds
     and stress that the MSMCalculator gives at that state, as a SinglePointCalculator;
   * key-value pairs: ``scene``, ``variant``, ``seed``, ``cutoff``, ``nodes``, ``springs``,
     ``material_K``, ``material_nu``, ``material_C`` (when a material is given) and ``D``,
-    then ``metrics``: every real-number, string or bool entry of the dict, nested dicts
-    flattened with ``_`` (``{"times": {"relax": 1.2}}`` -> ``times_relax``).  Keys that
+    ``stress_volume`` (when the calculator has ``volume=`` set), then ``metrics``: every finite real-number, string or bool entry of the dict, nested dicts
+    flattened with ``_`` (``{"times": {"relax": 1.2}}`` -> ``times_relax``; dataclasses such
+    as a TuningReport likewise: ``tuning_iterations``).  Keys that
     ase.db reserves or that are element symbols (``fmax``, ``S``) get a ``metric_``
-    prefix; array entries go to ``data["arrays"]``; other objects are left out;
+    prefix; arrays and lists of numbers go to ``data["arrays"]``; other objects are left out;
   * ``data``: the spring table (``pairs``, ``stiffness``, ``rest_length``, ``n_nodes``) and
     the network (``reference_positions``, ``inner``, ``box``, ``cutoff``).
 
 Each row is written in its own transaction (``with db:``): a run that fails or is
 interrupted leaves the database readable, holding the rows of the states that finished.
 """
+import dataclasses
 import numbers
 
 import numpy as np
@@ -38,7 +40,8 @@ from .material import Material
 from .network import Network
 from .springs import SpringTable
 
-KEYS = ("scene", "variant", "seed", "cutoff", "nodes", "springs", "material_K", "material_nu", "material_C", "D")
+KEYS = ("scene", "variant", "seed", "cutoff", "nodes", "springs", "material_K", "material_nu", "material_C", "D",
+        "stress_volume")
 
 
 def _database(db) -> Database:
@@ -50,6 +53,10 @@ def flat_metrics(metrics: dict, prefix: str = "") -> tuple[dict, dict]:
     pairs, arrays = {}, {}
     for key, value in metrics.items():
         key = f"{prefix}{key}"
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):  # e.g. a TuningReport
+            value = {field.name: getattr(value, field.name) for field in dataclasses.fields(value)}
+        if isinstance(value, (list, tuple)) and value and all(isinstance(v, numbers.Real) for v in value):
+            value = np.asarray(value, dtype=np.float64)
         if isinstance(value, dict):
             sub_pairs, sub_arrays = flat_metrics(value, f"{key}_")
             pairs.update(sub_pairs)
@@ -69,7 +76,7 @@ def write_row(db, network: Network, springs: SpringTable, atoms: Atoms, material
     """Write the state ``atoms`` of ``network`` with ``springs`` as one row; returns its id.
 
     Give ``material`` or ``D`` (default: those of ``atoms.calc`` if it is an
-    MSMCalculator).  The energy, forces and stress are evaluated here with a fresh
+    MSMCalculator, whose ``volume`` is kept in any case).  The energy, forces and stress are evaluated here with a fresh
     MSMCalculator, so they belong to exactly the stored table and dispersion.
     """
     if material is None and D is None:
@@ -81,8 +88,9 @@ def write_row(db, network: Network, springs: SpringTable, atoms: Atoms, material
     if len(atoms) != len(network) or springs.n_nodes != len(network):
         raise ValueError(f"atoms ({len(atoms)}), network ({len(network)}) and springs ({springs.n_nodes}) "
                          "must have the same number of nodes")
+    volume = atoms.calc.volume if isinstance(atoms.calc, MSMCalculator) else None
     state = atoms.copy()
-    state.calc = MSMCalculator(springs, material=material, D=D)
+    state.calc = MSMCalculator(springs, material=material, D=D, volume=volume)
     results = dict(energy=state.get_potential_energy(), forces=state.get_forces(apply_constraint=False),
                    stress=state.get_stress())
     state.calc = SinglePointCalculator(state, **results)
@@ -90,6 +98,8 @@ def write_row(db, network: Network, springs: SpringTable, atoms: Atoms, material
                  D=float(material.D if material is not None else D))
     if material is not None:
         pairs.update(material_K=material.K, material_nu=material.nu, material_C=material.C)
+    if volume is not None:
+        pairs["stress_volume"] = volume
     pairs.update({k: v for k, v in dict(scene=scene, variant=variant, seed=seed).items() if v is not None})
     extra, arrays = flat_metrics(metrics or {})
     pairs.update(extra)
@@ -118,9 +128,9 @@ def read_row(db, selection=None, **query) -> tuple[Network, SpringTable, Atoms]:
     network = Network(data["reference_positions"], springs, data["box"], data["cutoff"], data["inner"])
     atoms = row.toatoms()
     atoms.set_array("inner", network.inner.astype(np.int8))
+    volume = row.get("stress_volume")
     if "material_C" in row:
-        calc = MSMCalculator(springs, material=Material(C=row.material_C, D=row.D))
+        atoms.calc = MSMCalculator(springs, material=Material(C=row.material_C, D=row.D), volume=volume)
     else:
-        calc = MSMCalculator(springs, D=row.D)
-    atoms.calc = calc
+        atoms.calc = MSMCalculator(springs, D=row.D, volume=volume)
     return network, springs, atoms

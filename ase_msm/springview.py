@@ -16,6 +16,7 @@ pushes), blue where compressive (S < 0, it pulls).  ``plot_force_parts`` draws t
 arrays ase gui can colour by.
 """
 import os
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from ase import Atoms
@@ -23,16 +24,18 @@ from ase.calculators.singlepoint import SinglePointCalculator
 
 from .calculator import MSMCalculator
 from .checks import finite_points
-from .files import check_fresh, write_atomically
+from .files import PathLike, check_fresh, write_atomically, write_frames
 from .forces import VOIGT_I, VOIGT_J, compiled_kernel
 from .hardy import von_mises
 
 PARTS = ("total_p", "direct_p", "dispersive_p")
 TITLES = {"total_p": "total", "direct_p": "direct", "dispersive_p": "dispersive"}
+Slab = float | tuple[float, float] | None
 VOIGT_NAMES = tuple("xyz"[i] + "xyz"[j] for i, j in zip(VOIGT_I, VOIGT_J))  # xx yy zz yz xz xy
 
 
-def msm_calculator(atoms):
+def msm_calculator(atoms: Atoms) -> MSMCalculator:
+    """``atoms.calc`` if it is an MSMCalculator, else a ValueError naming what it is."""
     if not isinstance(atoms.calc, MSMCalculator):
         raise ValueError(f"atoms.calc is {type(atoms.calc).__name__}; spring forces need an MSMCalculator")
     return atoms.calc
@@ -48,25 +51,28 @@ def _kernel(atoms):
     return calc, S_p, L_p, J_n
 
 
-def spring_force_parts(atoms):
-    """Scalar force of every spring at ``atoms`` (eV/Å), split as in Section 3.
-
-    Returns dict(total_p, direct_p, dispersive_p), each (P,) in the calculator's spring
-    order; total_p is the kernel's S_p and equals direct_p + dispersive_p.  Negative:
-    the spring pulls its nodes together; positive: it pushes them apart.
-    """
-    calc, S_p, L_p, J_n = _kernel(atoms)
-    arrays = calc.arrays
+def _parts(arrays, S_p, L_p, J_n):
     direct_p = (1.0 - abs(arrays.D)) * (-arrays.k_p * (L_p - arrays.L0_p))
     share_n = J_n * arrays.inv_degree_n
     dispersive_p = (share_n[arrays.a_p] + share_n[arrays.b_p]) * arrays.inv_L0_p
     return dict(total_p=S_p, direct_p=direct_p, dispersive_p=dispersive_p)
 
 
-def spring_values(atoms):
+def spring_force_parts(atoms: Atoms) -> dict[str, np.ndarray]:
+    """Scalar force of every spring at ``atoms`` (eV/Å), split as in Section 3.
+
+    Returns dict(total_p, direct_p, dispersive_p), each (P,) in the calculator's spring
+    order; total_p is the kernel's S_p and equals direct_p + dispersive_p (to rounding).
+    Negative: the spring pulls its nodes together; positive: it pushes them apart.
+    """
+    calc, S_p, L_p, J_n = _kernel(atoms)
+    return _parts(calc.arrays, S_p, L_p, J_n)
+
+
+def spring_values(atoms: Atoms) -> dict[str, np.ndarray]:
     """The force parts plus strain_p = L_p / L0_p - 1, stiffness_p (eV/Å²) and length_p (Å)."""
-    calc, _, L_p, _ = _kernel(atoms)
-    values = spring_force_parts(atoms)
+    calc, S_p, L_p, J_n = _kernel(atoms)
+    values = _parts(calc.arrays, S_p, L_p, J_n)
     values.update(strain_p=L_p * calc.arrays.inv_L0_p - 1.0, stiffness_p=calc.arrays.k_p.copy(), length_p=L_p)
     return values
 
@@ -80,7 +86,7 @@ def _per_spring(name, values_p, count):
     return values_p
 
 
-def slab_springs(atoms, axis=2, slab=None):
+def slab_springs(atoms: Atoms, axis: int = 2, slab: float | tuple[float, float] | None = None) -> np.ndarray:
     """Bool mask of the springs whose midpoints lie in a slab normal to ``axis``.
 
     ``slab``: (lo, hi) in Å, or a thickness centred on the middle of the nodes along
@@ -170,8 +176,9 @@ def _format(path):
     return ext
 
 
-def plot_spring_slab(atoms, values_p, path, axis=2, slab=None, title="", label="value", vmax=None,
-                     cmap="coolwarm", dpi=110, overwrite=False):
+def plot_spring_slab(atoms: Atoms, values_p: np.ndarray, path: PathLike, axis: int = 2, slab: Slab = None,
+                     title: str = "", label: str = "value", vmax: float | None = None, cmap: str = "coolwarm",
+                     dpi: int = 110, overwrite: bool = False) -> str:
     """Draw the springs of a slab (see ``slab_springs``) coloured by ``values_p`` (P,) to ``path``.
 
     The springs are line segments in the current positions, projected on the two axes
@@ -183,7 +190,9 @@ def plot_spring_slab(atoms, values_p, path, axis=2, slab=None, title="", label="
     return _draw([(atoms, [values_p], "")], path, axis, slab, [title], label, vmax, overwrite, cmap, dpi)
 
 
-def plot_force_parts(atoms, path, axis=2, slab=None, labels=None, vmax=None, dpi=110, overwrite=False):
+def plot_force_parts(atoms: Atoms | Sequence[Atoms], path: PathLike, axis: int = 2, slab: Slab = None,
+                     labels: Sequence[str] | None = None, vmax: float | None = None, dpi: int = 110,
+                     overwrite: bool = False) -> str:
     """Figure 3: total, direct and dispersive spring force of a slab, side by side.
 
     ``atoms``: one Atoms (one row) or a list of them (one row each, with ``labels``,
@@ -204,7 +213,7 @@ def plot_force_parts(atoms, path, axis=2, slab=None, labels=None, vmax=None, dpi
     return _draw(rows, path, axis, slab, [TITLES[name] for name in PARTS], label, vmax, overwrite, dpi=dpi)
 
 
-def scalar_arrays(name_values, count):
+def scalar_arrays(name_values: Mapping[str, np.ndarray], count: int) -> dict[str, np.ndarray]:
     """{name without the _p / _n suffix: (count,) float array}, checked."""
     out = {}
     for name, values in name_values.items():
@@ -215,13 +224,8 @@ def scalar_arrays(name_values, count):
     return out
 
 
-def _write_extxyz(path, frame, overwrite):
-    from ase.io import write
-
-    return write_atomically(path, lambda handle: write(handle, frame, format="extxyz"), overwrite=overwrite)
-
-
-def write_spring_midpoints(path, atoms, parts, select_p=None, overwrite=False):
+def write_spring_midpoints(path: PathLike, atoms: Atoms, parts: Mapping[str, np.ndarray], *,
+                           select_p: np.ndarray | None = None, overwrite: bool = False) -> str:
     """An extxyz with one "X" at each spring's midpoint and the (P,) arrays of ``parts``.
 
     ``parts`` as from ``spring_force_parts`` or ``spring_values`` (keys lose their "_p");
@@ -243,10 +247,11 @@ def write_spring_midpoints(path, atoms, parts, select_p=None, overwrite=False):
         frame.set_array(name, values[index_p])
     frame.set_array("node_a", a_p.astype(np.int64))
     frame.set_array("node_b", b_p.astype(np.int64))
-    return _write_extxyz(path, frame, overwrite)
+    return write_frames(path, [frame], "extxyz", overwrite)
 
 
-def node_fields(atoms, reference_positions, hardy_stress=None):
+def node_fields(atoms: Atoms, reference_positions: np.ndarray,
+                hardy_stress: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Scalar per-node fields: disp (|u|, Å) and disp_x, disp_y, disp_z of u = x - reference;
     with ``hardy_stress`` (N, 6 Voigt, eV/Å³) also hardy_xx ... hardy_xy and von_mises."""
     x = finite_points(atoms.positions)
@@ -265,18 +270,25 @@ def node_fields(atoms, reference_positions, hardy_stress=None):
     return fields
 
 
-def write_node_extxyz(path, atoms, fields, overwrite=False):
-    """Write ``atoms`` with the scalar per-node ``fields`` and its calculator's results.
+def result_frame(atoms: Atoms, fields: Mapping[str, np.ndarray] | None = None) -> Atoms:
+    """A copy of ``atoms`` holding this state's calculator results and the scalar ``fields``.
 
-    Energy and forces are computed if need be; stress is written when the calculator has
-    it for this state.  Constraints travel as ase's move_mask.
+    Energy and forces (unconstrained, as ASE's calculators store them; the copy's
+    constraints apply on reading) are computed if need be; stress is kept when the
+    calculator has it for this state.  Frames made this way give trajectories that ase gui can plot
+    (``ase gui -g "i, e, fmax"``) and colour.
     """
     frame = atoms.copy()
-    for name, values in scalar_arrays(fields, len(atoms)).items():
+    for name, values in scalar_arrays(fields or {}, len(atoms)).items():
         frame.set_array(name, values)
     if atoms.calc is not None:
-        results = dict(energy=atoms.get_potential_energy(), forces=atoms.get_forces())
+        results = dict(energy=atoms.get_potential_energy(), forces=atoms.get_forces(apply_constraint=False))
         if "stress" in atoms.calc.results:
-            results["stress"] = atoms.calc.results["stress"]
+            results["stress"] = atoms.calc.results["stress"].copy()
         frame.calc = SinglePointCalculator(frame, **results)
-    return _write_extxyz(path, frame, overwrite)
+    return frame
+
+
+def write_node_extxyz(path: PathLike, atoms: Atoms, fields: Mapping[str, np.ndarray], overwrite: bool = False) -> str:
+    """Write ``result_frame(atoms, fields)`` as extxyz (constraints travel as ase's move_mask)."""
+    return write_frames(path, [result_frame(atoms, fields)], "extxyz", overwrite)

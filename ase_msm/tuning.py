@@ -68,7 +68,7 @@ class TuningReport:
                 f"{self.seconds:.3f} s")
 
 
-def kl_const(network, material, density="bulk"):
+def kl_const(network, material, density: str = "bulk") -> tuple:
     """Section 5.1: k_p L_p the same for all springs, scaled by Eq. 15."""
     t0 = time.perf_counter()
     springs = network.with_stiffness(material, "kL", density)
@@ -574,7 +574,7 @@ def ikl_tune(network, springs, material, *, eps=EPS, clamp=CLAMP, target=TARGET,
     return table, report
 
 
-def variants(network, material, logfile=None):
+def variants(network, material, logfile=None) -> dict:
     """The paper's four variants {name: (springs, report)}: k const, kL const, kL-tune, ikL-tune.
 
     k and kL const from Eq. 15 (``Network.with_stiffness``, bulk density); both tunings

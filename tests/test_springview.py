@@ -1,5 +1,7 @@
 """Per-spring force parts (Section 3), their pictures and the extxyz fields ase gui colours by."""
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -7,10 +9,9 @@ from ase.io import read
 
 from ase_msm import Material, MSMCalculator, hardy_stresses
 from ase_msm import springview as sv
-from ase_msm.files import write_atomically
+from ase_msm.files import write_atomically, write_frames
 
 from conftest import jiggle, strained
-from gui_colours import gui_colours
 
 
 def jiggled(network, nu, strain=0.01, noise=0.02):
@@ -115,6 +116,13 @@ def test_atomic_writer_leaves_nothing_on_failure(tmp_path):
         write_atomically(tmp_path / "no" / "x.txt", print)
 
 
+def gui_colours(atoms, key):
+    pytest.importorskip("tkinter", reason="ase gui's colour code imports tkinter")
+    from gui_colours import gui_colours as colours
+
+    return colours(atoms, key)
+
+
 def colourable(atoms):
     """Every per-atom array ase gui offers (as ColorWindow lists them) colours without error."""
     keys = [k for k in atoms.arrays if k not in ("numbers", "positions")]
@@ -132,8 +140,8 @@ def test_spring_midpoints_extxyz(small_random, tmp_path):
     back = read(path)
     calc = atoms.calc
     assert len(back) == len(calc.springs)
-    np.testing.assert_allclose(back.positions, 0.5 * (atoms.positions[calc.arrays.a_p] + atoms.positions[calc.arrays.b_p]),
-                               atol=1e-7)
+    x = atoms.positions
+    np.testing.assert_allclose(back.positions, 0.5 * (x[calc.arrays.a_p] + x[calc.arrays.b_p]), atol=1e-7)
     for name, value in values.items():
         np.testing.assert_allclose(back.get_array(name[:-2]), value, rtol=1e-7, atol=1e-7 * np.abs(value).max())
     np.testing.assert_array_equal(np.stack([back.get_array("node_a"), back.get_array("node_b")], 1),
@@ -165,6 +173,8 @@ def test_node_extxyz_fields_colour_in_ase_gui(small_random, tmp_path):
     back = read(path)
     assert back.calc.get_potential_energy() == pytest.approx(atoms.get_potential_energy(), rel=1e-8)
     np.testing.assert_allclose(back.get_forces(), atoms.get_forces(), atol=1e-7 * np.abs(atoms.get_forces()).max())
+    raw = atoms.get_forces(apply_constraint=False)  # the file keeps the forces on fixed nodes too
+    np.testing.assert_allclose(back.get_forces(apply_constraint=False), raw, atol=1e-7 * np.abs(raw).max())
     np.testing.assert_allclose(back.get_stress(), stress, rtol=1e-7)
     assert len(back.constraints) == 1  # FixAtoms of the non-inner nodes, as move_mask
     keys = colourable(back)
@@ -184,3 +194,76 @@ def test_node_fields_refuse_wrong_shapes(small_random):
     with pytest.raises(ValueError, match="scalars"):
         sv.write_node_extxyz("never.xyz", atoms, {"u": atoms.positions})
     assert not os.path.exists("never.xyz")
+
+
+@pytest.mark.parametrize("name", ["run.traj", "run.xyz"])
+def test_result_frames_make_trajectories_with_results(small_random, tmp_path, name):
+    """Each frame keeps its own state's energy, forces and stress: no stale or repeated results."""
+    atoms = jiggled(small_random, 0.3)
+    frames, expected = [], []
+    for step in range(3):
+        atoms.positions[:, 0] *= 1.01
+        stress = atoms.get_stress()
+        frames.append(sv.result_frame(atoms, {"disp_x": atoms.positions[:, 0] - small_random.positions[:, 0]}))
+        expected.append((atoms.get_potential_energy(), atoms.get_forces().copy(), stress))
+    path = write_frames(tmp_path / name, frames)
+    back = read(path, ":")
+    assert len(back) == 3
+    energies = [frame.get_potential_energy() for frame in back]
+    assert len(set(energies)) == 3
+    for frame, (energy, forces, stress) in zip(back, expected):
+        assert frame.get_potential_energy() == pytest.approx(energy, rel=1e-8)
+        np.testing.assert_allclose(frame.get_forces(), forces, atol=1e-7 * np.abs(forces).max())
+        np.testing.assert_allclose(frame.get_stress(), stress, rtol=1e-7)
+    if name.endswith(".xyz"):
+        assert "disp_x" in colourable(back[-1])
+    with pytest.raises(FileExistsError):
+        write_frames(path, frames)
+
+
+def test_ase_gui_plots_energy_and_fmax_of_every_frame(small_random, tmp_path):
+    """issue 10, item 4: `ase gui -t -g "i, e, fmax"` gave nan on the package's trajectories."""
+    atoms = jiggled(small_random, 0.3)
+    frames = []
+    for step in range(2):
+        atoms.positions[:, 1] *= 1.01
+        frames.append(sv.result_frame(atoms))
+    path = write_frames(tmp_path / "run.traj", frames)
+    run = subprocess.run([sys.executable, "-m", "ase", "gui", "-t", "-g", "i, e, fmax", path],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    rows = np.array([line.split() for line in run.stdout.splitlines() if line.strip()], dtype=float)
+    free = ~np.isin(np.arange(len(atoms)), atoms.constraints[0].index)
+    for row, frame in zip(rows, frames, strict=True):
+        assert row[1] == pytest.approx(frame.get_potential_energy(), rel=1e-8)
+        assert row[2] == pytest.approx(np.linalg.norm(frame.get_forces()[free], axis=1).max(), rel=1e-8)
+
+
+def test_write_frames_refuses_unknown_formats(small_random, tmp_path):
+    with pytest.raises(ValueError, match="choose one of"):
+        write_frames(tmp_path / "a.pdb", [small_random.atoms])
+    with pytest.raises(ValueError, match="format="):
+        write_frames(tmp_path / "a.xyz", [small_random.atoms], format="vasp")
+    with pytest.raises(ValueError, match="no frames"):
+        write_frames(tmp_path / "a.xyz", [])
+    assert not list(tmp_path.iterdir())
+
+
+def test_expansive_springs_are_drawn_red(lattice, tmp_path):
+    """Compressed in x, the lattice's x springs push (direct > 0): the picture is red where
+    they are; stretched, the same springs pull and turn blue."""
+    from matplotlib.image import imread
+
+    material = Material(K=100.0, nu=0.25)
+    counts = {}
+    for strain in (-0.05, 0.05):
+        atoms = lattice.atoms
+        atoms.calc = MSMCalculator(lattice.with_stiffness(material), material=material)
+        atoms.positions[:, 0] *= 1.0 + strain
+        path = sv.plot_spring_slab(atoms, sv.spring_force_parts(atoms)["direct_p"], tmp_path / f"{strain}.png")
+        rgb = imread(path)[..., :3]
+        red = np.count_nonzero(rgb[..., 0] > rgb[..., 2] + 0.3)
+        blue = np.count_nonzero(rgb[..., 2] > rgb[..., 0] + 0.3)
+        counts[strain] = red, blue
+    assert counts[-0.05][0] > 5 * counts[-0.05][1]
+    assert counts[0.05][1] > 5 * counts[0.05][0]
