@@ -89,6 +89,7 @@ def test_cli_errors_are_argparse_errors(tmp_path, capsys):
                           [["--set", "load.kind=expand"], "outputs \\['young'\\] need load.kind = 'uniaxial'"],
                           [["--set", "stiffness.variant=kL-tune", "--set", "stiffness.options.updte=1"],
                            "allowed: eps, clamp"],
+                          [["--set", "foo.bar=1"], "unknown section 'foo'; sections: network, material"],
                           [["--outputs", "kl_score", "--set", "stiffness.variant=kL-tune",
                             "--set", "stiffness.options.clamp=2"], "clamp=2 must lie in (0, 1)"]):
         with pytest.raises(SystemExit) as exit_:
