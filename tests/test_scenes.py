@@ -88,7 +88,7 @@ def test_cli_errors_are_argparse_errors(tmp_path, capsys):
     for argv, message in ([["--outputs", "bulk_stres"], "the vocabulary is"],
                           [["--set", "load.kind=expand"], "outputs \\['young'\\] need load.kind = 'uniaxial'"],
                           [["--set", "stiffness.variant=kL-tune", "--set", "stiffness.options.updte=1"],
-                           "allowed: eps, clamp"],
+                           "stiffness.options.updte = 1: not a tuning option; allowed: eps, clamp"],
                           [["--set", "foo.bar=1"], "unknown section 'foo'; sections: network, material"],
                           [["--outputs", "kl_score", "--set", "stiffness.variant=kL-tune",
                             "--set", "stiffness.options.clamp=2"], "clamp=2 must lie in (0, 1)"]):
@@ -206,7 +206,8 @@ def test_cli_run_json_set_outputs_and_plan(tmp_path, capsys, monkeypatch):
 
 
 def test_variant_sweep_tunes_each_variant_once_and_shares_the_network():
-    raw = {**SMALL, "outputs": ["kl_score"], "sweep": {"stiffness.variant": ["k const", "kL const", "kL-tune"]}}
+    raw = {**SMALL, "outputs": ["kl_score"], "sweep": {"stiffness.variant": ["k const", "kL const", "kL-tune"]},
+           "stiffness": dict(options=dict(target=1e-3, update="paper"))}  # update: ikL-tune's only, unused here
     from ase_msm.scenes import run_sweep
 
     results = run_sweep(raw, scene_from_dict(raw))

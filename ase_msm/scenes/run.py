@@ -24,7 +24,7 @@ from ..threads import one_blas_thread
 from ..tuning import ikl_tune, kl_tune
 from . import files as scene_files
 from .plan import STRESS_OUTPUTS
-from .spec import SceneError, material_of
+from .spec import TUNING_OPTIONS, SceneError, material_of
 
 COUNTS = Counter()  # process-wide: networks, tables, tunings, relaxations and bond matrices built
 
@@ -91,8 +91,9 @@ def build_table(network, material, stiffness):
 def tune(network, springs, material, stiffness):
     """Only the scene's own variant is tuned (from kL const, the paper's start)."""
     method = kl_tune if stiffness.variant == "kL-tune" else ikl_tune
+    options = {k: v for k, v in stiffness.options.items() if k in TUNING_OPTIONS[stiffness.variant]}
     try:
-        return method(network, springs, material, **stiffness.options)
+        return method(network, springs, material, **options)
     except ValueError as error:  # an option's value the tuning refuses: the scene is at fault
         raise SceneError(f"stiffness.options = {stiffness.options!r}: {error}") from error
 

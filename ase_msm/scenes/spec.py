@@ -197,12 +197,10 @@ def _check_scene(scene, source):
         _fail(source, "load.kind", scene.load.kind, f"outputs {uniaxial} need load.kind = 'uniaxial'")
     if scene.network.kind == "file" and not scene.network.path:
         _fail(source, "network.path", "", "network.kind = 'file' needs a path")
-    options = scene.stiffness.options
-    allowed = TUNING_OPTIONS.get(scene.stiffness.variant, ())
-    for key, value in options.items():
+    allowed = TUNING_OPTIONS["ikL-tune"]  # all options; a variant takes those it has, so one table serves a sweep
+    for key, value in scene.stiffness.options.items():
         if key not in allowed:
-            _fail(source, f"stiffness.options.{key}", value, f"not an option of {scene.stiffness.variant!r}; "
-                  f"allowed: {', '.join(allowed) or 'none'}")
+            _fail(source, f"stiffness.options.{key}", value, f"not a tuning option; allowed: {', '.join(allowed)}")
     try:
         material_of(scene)
     except ValueError as error:
