@@ -72,6 +72,7 @@ def test_example_scenes_load_and_plan(path):
     ("network", dict(cutoff=-1.0), "network.cutoff = -1.0: must be > 0"),
     ("material", dict(nu=0.5), "material.nu = 0.5"),
     ("solver", dict(max_steps=1.5), "solver.max_steps = 1.5: must be an integer"),
+    ("load", dict(strain=-1.0), "load.strain = -1.0: must lie in \\(-1, 1\\)"),
     ("hardy", dict(through=[1.0, 2.0]), "hardy.through = \\[1.0, 2.0\\]: must be \\[\\] or a point"),
 ])
 def test_bad_scene_names_file_key_and_allowed(tmp_path, key, value, message):
@@ -103,6 +104,18 @@ def test_the_line_moves_with_hardy_through():
     line = report["metrics"]["strain_line"]
     assert line["x"][0] == pytest.approx(0.885 + line["radius"]) and line["x"][-1] == pytest.approx(
         6.0 - 0.885 - line["radius"])  # along z, one probe radius and a cutoff clear of the faces
+
+
+def test_a_failed_relaxation_is_reported_not_raised(tmp_path, capsys, monkeypatch):
+    from ase_msm.solve import ConvergenceError
+
+    def fails(atoms, solver):
+        raise ConvergenceError("the network is floppy: node 7")
+    monkeypatch.setattr(scene_run, "relax", fails)
+    path = tmp_path / "s.toml"
+    path.write_text(small(outputs=["bulk_stress"]).to_toml())
+    assert main(["run", str(path)]) == 1
+    assert "ConvergenceError: the network is floppy: node 7" in capsys.readouterr().err
 
 
 def test_plan_follows_the_outputs():

@@ -45,6 +45,8 @@ def write_state(db, report):
 
 
 def run_command(args):
+    from ..calculator import SpringCollapseError
+    from ..solve import ConvergenceError
     from .run import run_scene
     from .spec import SceneError, load_scene, sweep_points
     from .sweep import run_sweep
@@ -69,6 +71,9 @@ def run_command(args):
             results = [({}, run_scene(scene, log, overwrite=args.overwrite))]
     except (SceneError, FileExistsError) as error:
         parser.error(str(error))
+    except (ConvergenceError, SpringCollapseError) as error:  # the physics failed, not the command line
+        print(f"ase-msm run: {args.scene}: {type(error).__name__}: {error}", file=sys.stderr)
+        return 1
     for point, report in results:
         print(format_report(report, point))
         if args.db and "state" in report:

@@ -195,6 +195,8 @@ def _check_scene(scene, source):
     uniaxial = [o for o in scene.outputs if o in UNIAXIAL_OUTPUTS]
     if uniaxial and scene.load.kind != "uniaxial":
         _fail(source, "load.kind", scene.load.kind, f"outputs {uniaxial} need load.kind = 'uniaxial'")
+    if not -1.0 < scene.load.strain < 1.0:
+        _fail(source, "load.strain", scene.load.strain, "must lie in (-1, 1)")
     if scene.network.kind == "file" and not scene.network.path:
         _fail(source, "network.path", "", "network.kind = 'file' needs a path")
     allowed = TUNING_OPTIONS["ikL-tune"]  # all options; a variant takes those it has, so one table serves a sweep
