@@ -87,17 +87,25 @@ def default_radius(lengths_p):
     return RADIUS_FACTOR * float(np.mean(lengths_p))
 
 
-def bond_matrix(probes_m3, positions_n3, pairs_p2, radius):
+CHUNK = 1024  # probes per block of the bond-matrix build
+
+
+def bond_matrix(probes_m3, positions_n3, pairs_p2, radius, chunk=CHUNK):
     """Bond values B_mp (Section 4) as a csr_matrix of shape (M, P), zeros not stored.
 
     Spring p joins nodes ``pairs_p2[p]`` at ``positions_n3``; its influence sphere has
-    radius L_p / 2 at its midpoint.  Candidates come from one KD-tree query at
-    ``radius`` + max L_p / 2.
+    radius L_p / 2 at its midpoint.  Candidates come from KD-tree queries at
+    ``radius`` + max L_p / 2, ``chunk`` probes at a time, each block's rows appended
+    straight to the CSR arrays (grown in place), so the peak memory is the matrix
+    plus one block; the result does not depend on ``chunk``.
     """
     probes = finite_points(probes_m3, "probes", "probe")
     positions = finite_points(positions_n3)
     pairs = _pairs(pairs_p2, len(positions))
     radius = _radius(radius)
+    chunk = int(chunk)
+    if chunk < 1:
+        raise ValueError(f"chunk={chunk!r} must be a positive number of probes")
     vectors_p3 = spring_vectors(positions, pairs)
     half_p = 0.5 * np.linalg.norm(vectors_p3, axis=1)
     if np.any(half_p == 0):
@@ -106,16 +114,32 @@ def bond_matrix(probes_m3, positions_n3, pairs_p2, radius):
     shape = (len(probes), len(pairs))
     if not (len(probes) and len(pairs)):
         return sparse.csr_matrix(shape)
-    midpoints_p3 = positions[pairs[:, 0]] + 0.5 * vectors_p3
-    near = cKDTree(probes).sparse_distance_matrix(cKDTree(midpoints_p3), radius + half_p.max(),
-                                                  output_type="ndarray")
-    m, p, d = near["i"], near["j"], near["v"]
-    r = half_p[p]
-    value = _lens(radius, r, d) / (4.0 / 3.0 * np.pi * r**3)
-    keep = value > 0
-    bonds = sparse.csr_matrix((value[keep], (m[keep], p[keep])), shape=shape)
-    bonds.sort_indices()
-    return bonds
+    midpoints = cKDTree(positions[pairs[:, 0]] + 0.5 * vectors_p3)
+    del vectors_p3
+    index = np.int32 if len(pairs) < 2**31 else np.int64
+    indptr = np.zeros(len(probes) + 1, np.int64)
+    data, indices, nnz = np.empty(0), np.empty(0, index), 0
+    for start in range(0, len(probes), chunk):
+        near = cKDTree(probes[start:start + chunk]).sparse_distance_matrix(midpoints, radius + half_p.max(),
+                                                                           output_type="ndarray")
+        r = half_p[near["j"]]
+        value = _lens(radius, r, near["v"]) / (4.0 / 3.0 * np.pi * r**3)
+        keep = np.flatnonzero(value > 0)
+        row, column, value = near["i"][keep], near["j"][keep], value[keep]
+        del near, r, keep
+        order = np.lexsort((column, row))
+        if nnz + len(order) > len(data):  # grow in place (realloc: no second copy of the matrix)
+            size = max(nnz + len(order), int(1.25 * len(data)))
+            data.resize(size, refcheck=False)
+            indices.resize(size, refcheck=False)
+        data[nnz:nnz + len(order)] = value[order]
+        indices[nnz:nnz + len(order)] = column[order]
+        nnz += len(order)
+        indptr[start + 1:start + 1 + min(chunk, len(probes) - start)] = np.bincount(row, minlength=min(chunk, len(probes) - start))
+    data.resize(nnz, refcheck=False)
+    indices.resize(nnz, refcheck=False)
+    np.cumsum(indptr, out=indptr)
+    return sparse.csr_matrix((data, indices, indptr.astype(index)), shape=shape)
 
 
 def _outer9(a_p3, b_p3):

@@ -4,7 +4,8 @@ The unknowns are one 3-vector per free node; P_f33 projects each onto the
 displacements its constraints allow, so the operator is P (H + s I) P (``jacobian``;
 s >= 0 the shift of pseudo-transient continuation), never formed.  Block-Jacobi
 preconditioned CG (H symmetric: D = 0) and BiCGSTAB (any H).
-Everything runs in numba: no per-iteration Python or BLAS calls.
+Everything runs in numba: no per-iteration Python or BLAS calls.  For large bodies
+``solve_newton_system`` can precondition with algebraic multigrid instead (``multigrid``).
 """
 import numba
 import numpy as np
@@ -166,15 +167,32 @@ class SingularBlockError(ArithmeticError):
         self.node = node
 
 
-def solve_newton_system(lin, free_f, P_f33, f_f3, rtol, maxiter, shift=0.0):
+PRECONDITIONERS = ("auto", "jacobi", "amg")
+# "auto" takes multigrid from this many free nodes on.  Measured (docs/scale.md): up to 1.5M springs a
+# pyamg V-cycle costs 40-50 block-Jacobi iterations and saves only 10-20x in iterations, so multigrid
+# never paid on this machine; the threshold lies beyond what 24 GB holds (AMG needs ~2x the memory).
+AMG_MIN_FREE_NODES = 10_000_000
+
+
+def solve_newton_system(lin, free_f, P_f33, f_f3, rtol, maxiter, shift=0.0, preconditioner="jacobi",
+                        positions_n3=None, cache=None):
     """Solve P (H + shift I) P dx = f_f3 on the free nodes to relative residual ``rtol``.
 
-    Block-Jacobi preconditioned CG when H is symmetric (D = 0), BiCGSTAB otherwise.
+    CG when H is symmetric (D = 0), BiCGSTAB otherwise, preconditioned by block Jacobi
+    (compiled loops) or by algebraic multigrid on the symmetric part (``multigrid``,
+    needs ``positions_n3`` for the rigid-body modes); "auto" takes multigrid for at
+    least AMG_MIN_FREE_NODES free nodes.  ``cache`` (a dict) keeps the multigrid
+    hierarchy for later calls with the same free nodes and shift: a preconditioner
+    from a nearby configuration is still a good one, and its setup costs ~10 cycles.
     Returns (dx_f3, iterations, relative residual, failure): failure is None when dx
     is usable (residual below 0.5, and for CG positive curvature p.(H + s)p along every
     search direction: an indefinite Hessian stops it), else the reason.
     SingularBlockError if a node block cannot be inverted.
     """
+    if preconditioner not in PRECONDITIONERS:
+        raise ValueError(f"preconditioner={preconditioner!r}; choose one of {PRECONDITIONERS}")
+    if preconditioner == "auto":
+        preconditioner = "amg" if len(free_f) >= AMG_MIN_FREE_NODES and positions_n3 is not None else "jacobi"
     n = lin.n_nodes
     P_f33 = np.ascontiguousarray(P_f33, dtype=np.float64)
     free_f = np.asarray(free_f, np.int64)
@@ -185,8 +203,23 @@ def solve_newton_system(lin, free_f, P_f33, f_f3, rtol, maxiter, shift=0.0):
     op_args = (free_f, P_f33, lin.args(), float(shift), np.zeros((n, 3)), np.empty((n, 3)), np.empty(n))
     b_f3 = np.ascontiguousarray(f_f3, dtype=np.float64)
     method = "CG" if lin.D == 0.0 else "BiCGSTAB"
-    solver = _pcg if lin.D == 0.0 else _bicgstab
-    dx_f3, iterations, status = solver(b_f3, M_f33, float(rtol), int(maxiter), op_args)
+    if preconditioner == "amg":
+        if positions_n3 is None:
+            raise ValueError("preconditioner='amg' needs positions_n3 for the rigid-body modes")
+        from .multigrid import amg_hierarchy, amg_solve
+        del M_f33
+        cache = {} if cache is None else cache
+        key = (float(shift), len(free_f), hash(free_f.tobytes()), hash(P_f33.tobytes()))
+        if cache.get("key") != key:
+            cache.clear()  # drop the old hierarchy before building the next one
+            cache["hierarchy"] = amg_hierarchy(lin, free_f, P_f33, shift, np.asarray(positions_n3, dtype=np.float64))
+            cache["key"] = key
+        hierarchy = cache["hierarchy"]
+        dx_f3, iterations, negative = amg_solve(hierarchy, b_f3, float(rtol), int(maxiter), op_args, lin.D == 0.0)
+        status = NEGATIVE_CURVATURE if negative else CONVERGED
+    else:
+        solver = _pcg if lin.D == 0.0 else _bicgstab
+        dx_f3, iterations, status = solver(b_f3, M_f33, float(rtol), int(maxiter), op_args)
     check_f3 = np.empty_like(b_f3)
     _operator(dx_f3, *op_args, check_f3)
     residual = norm(check_f3 - b_f3) / norm(b_f3)

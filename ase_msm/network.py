@@ -12,9 +12,9 @@ import numba
 import numpy as np
 from ase import Atoms
 from ase.constraints import FixAtoms
-from matscipy.neighbours import neighbour_list
 
 from .checks import finite_points
+from .rsa import pairs_within, swept_points
 from .springs import SpringTable
 
 FORMAT = "ase_msm.network/1"
@@ -149,13 +149,10 @@ def inner_mask(positions, box, cutoff):
 
 
 def springs_within(positions, box, cutoff):
-    """All pairs i < j closer than ``cutoff``, rest length = their distance."""
-    atoms = Atoms(positions=positions, cell=np.diag(box), pbc=False)
-    i, j, d = neighbour_list("ijd", atoms, cutoff)
-    keep = i < j
-    order = np.lexsort((j[keep], i[keep]))
-    pairs = np.stack([i[keep], j[keep]], axis=1)[order]
-    return SpringTable(pairs, 1.0, d[keep][order], n_nodes=len(positions))
+    """All pairs i < j closer than ``cutoff``, sorted, rest length = their distance (``box`` unused:
+    the body is not periodic)."""
+    pairs_p2, d_p = pairs_within(positions, cutoff)
+    return SpringTable(pairs_p2, 1.0, d_p, n_nodes=len(positions))
 
 
 @numba.njit(cache=True)
@@ -201,18 +198,25 @@ def _sequential_addition(box, min_dist, max_rejections, max_nodes, seed):
     return points[:n].copy()
 
 
-def random_points(box, min_dist, seed=0, max_rejections=10_000):
+def random_points(box, min_dist, seed=0, max_rejections=10_000, attempts=None):
     """Random sequential addition in the box, no two points closer than ``min_dist``.
 
     Candidates are drawn uniformly over the whole box one at a time (no moving window,
     so no density seams); filling stops after ``max_rejections`` consecutive rejected
     candidates.  The default 10^4 gives the paper's ~6,900 nodes in the 10^3 cube with
-    min_dist 0.46; larger values approach saturation (~7,460).
+    min_dist 0.46; larger values approach saturation (~7,800).  A run of 10^4 rejections
+    comes sooner in a bigger box, so the density falls as the box grows.  ``attempts``
+    instead stops after that many candidates per sphere volume (pi / 6) min_dist^3 (the
+    RSA time), the same everywhere in any box, so every box gets the same material;
+    ``rsa.PAPER_ATTEMPTS`` = 40 matches the paper cube's mean node count.  Candidates
+    are then swept in cell order (``rsa.swept_points``; ``max_rejections`` is unused).
     """
     box = _check_box(box)
     min_dist = float(min_dist)
     if not (np.isfinite(min_dist) and min_dist > 0):
         raise ValueError(f"min_dist={min_dist!r} must be a finite positive number")
+    if attempts is not None:
+        return swept_points(box, min_dist, attempts, seed)
     if int(max_rejections) < 1:
         raise ValueError(f"max_rejections={max_rejections!r} must be >= 1")
     # no more points than spheres of radius min_dist/2 fit in the grown box (packing bound)
@@ -228,16 +232,20 @@ def spatial_order(positions, cell):
     return positions[np.lexsort((positions[:, 0], key[:, 1], key[:, 2]))]
 
 
-def random_network(box=(10.0, 10.0, 10.0), min_dist=0.46, cutoff=0.885, seed=0, max_rejections=10_000):
+def random_network(box=(10.0, 10.0, 10.0), min_dist=0.46, cutoff=0.885, seed=0, max_rejections=10_000,
+                   attempts=None):
     """The disordered network of Section 4: random points, springs closer than ``cutoff``.
 
     Defaults are the paper's cube: 10 x 10 x 10, minL = 0.92 * 0.5, maxL = 1.77 * 0.5.
     Stiffness is 1 until set with ``Network.with_stiffness``.  Same seed, same network.
+    ``attempts``: stop at this RSA time (the same density in any box, e.g.
+    ``rsa.PAPER_ATTEMPTS``) instead of after ``max_rejections`` consecutive rejections;
+    see ``random_points``.
     """
     min_dist, cutoff = float(min_dist), float(cutoff)
     if not (np.isfinite(cutoff) and cutoff > min_dist):
         raise ValueError(f"cutoff={cutoff!r} must be larger than min_dist={min_dist!r}")
-    positions = spatial_order(random_points(box, min_dist, seed, max_rejections), cutoff)
+    positions = spatial_order(random_points(box, min_dist, seed, max_rejections, attempts), cutoff)
     springs = springs_within(positions, box, cutoff)
     if len(springs) == 0:
         raise ValueError(f"box {tuple(np.asarray(box, float).tolist())} holds {len(positions)} node(s) and no spring "

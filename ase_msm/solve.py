@@ -13,7 +13,7 @@ from ase.optimize.optimize import Optimizer
 
 from .calculator import MSMCalculator, SpringCollapseError
 from .jacobian import Linearisation
-from .krylov import SingularBlockError, norm as _norm, solve_newton_system
+from .krylov import PRECONDITIONERS, SingularBlockError, norm as _norm, solve_newton_system
 
 SUPPORTED = (FixAtoms, FixCartesian, FixedPlane, FixedLine)
 
@@ -99,7 +99,7 @@ class MSMNewton(Optimizer):
     """
 
     def __init__(self, atoms, logfile="-", trajectory=None, append_trajectory=False, maxstep=None,
-                 max_retries=10, max_linear_iterations=2000, patience=10, **kwargs):
+                 max_retries=10, max_linear_iterations=2000, patience=10, preconditioner="auto", **kwargs):
         if not isinstance(getattr(atoms, "calc", None), MSMCalculator):
             raise ValueError(f"MSMNewton needs ase.Atoms with an MSMCalculator attached; got {atoms!r}")
         if maxstep is None:
@@ -111,6 +111,9 @@ class MSMNewton(Optimizer):
         self.max_retries = int(max_retries)
         self.max_linear_iterations = int(max_linear_iterations)
         self.patience = int(patience)
+        if preconditioner not in PRECONDITIONERS:
+            raise ValueError(f"preconditioner={preconditioner!r}; choose one of {PRECONDITIONERS}")
+        self.preconditioner = preconditioner
         allowed_projectors(atoms)  # unsupported constraints fail here already
         super().__init__(atoms, restart=None, logfile=logfile, trajectory=trajectory,
                          append_trajectory=append_trajectory, **kwargs)
@@ -121,6 +124,7 @@ class MSMNewton(Optimizer):
         self._first_shift = None  # set at the first failed Newton step
         self._last_norm = None
         self._best_norm, self._stalled = np.inf, 0
+        self._multigrid = {}  # the multigrid hierarchy, kept across steps (krylov.solve_newton_system)
         self._held = None  # the projectors for which the network was checked to hold every free node
 
     def step(self):
@@ -136,9 +140,7 @@ class MSMNewton(Optimizer):
         norm = _norm(f_f3)
         if not np.isfinite(norm):
             raise ConvergenceError(f"the forces are not finite at step {self.nsteps}")
-        touches = np.zeros(len(atoms), bool)
-        touches[free] = True
-        lin = Linearisation(x_n3, calc.arrays, S_p, L_p, touches[calc.arrays.a_p] | touches[calc.arrays.b_p])
+        lin = Linearisation(x_n3, calc.arrays, S_p, L_p, _springs_of(free, calc.arrays))
         if self._held is None or not np.array_equal(self._held, P_n33):
             _check_held(lin, free, P_f33)
             self._held = P_n33
@@ -147,7 +149,8 @@ class MSMNewton(Optimizer):
             tried = self.shift
             try:
                 dx_f3, iterations, _, failure = solve_newton_system(
-                    lin, free, P_f33, f_f3, rtol, self.max_linear_iterations, tried)
+                    lin, free, P_f33, f_f3, rtol, self.max_linear_iterations, tried, self.preconditioner, x_n3,
+                    self._multigrid)
             except SingularBlockError as error:
                 raise ConvergenceError(f"the network is floppy: {error} (springs of zero stiffness?)") from None
             self.linear_iterations += iterations
@@ -219,6 +222,16 @@ class MSMNewton(Optimizer):
             alpha *= 0.5
         atoms.set_positions(x_n3)
         return None
+
+
+def _springs_of(free, arrays):
+    """Mask of the springs that touch a free node, or None (all springs) when it would keep most:
+    a spring between two fixed nodes adds nothing to the free block, so keeping it is exact and
+    spares the copies of the per-spring arrays (memory at scale)."""
+    touches = np.zeros(arrays.n_nodes, bool)
+    touches[free] = True
+    select_p = touches[arrays.a_p] | touches[arrays.b_p]
+    return None if np.count_nonzero(select_p) > 0.75 * select_p.size else select_p
 
 
 def _project(P_f33, v_f3):

@@ -18,6 +18,23 @@ def _first_bad(mask):
     return int(np.flatnonzero(mask)[0])
 
 
+def _strictly_sorted(pairs):
+    """True if every a < b and the pairs increase strictly in (a, b) order (no temporary beyond bools)."""
+    a, b = pairs[:, 0], pairs[:, 1]
+    step = (a[1:] > a[:-1]) | ((a[1:] == a[:-1]) & (b[1:] > b[:-1]))
+    return bool(np.all(a < b) and np.all(step))
+
+
+def _check_unique(pairs):
+    key = np.sort(pairs, axis=1)
+    order = np.lexsort((key[:, 1], key[:, 0]))
+    same = np.all(key[order[1:]] == key[order[:-1]], axis=1)
+    if same.any():
+        i = _first_bad(same)
+        p, q = sorted((int(order[i]), int(order[i + 1])))
+        raise ValueError(f"springs {p} and {q} both join nodes {tuple(key[order[i]].tolist())}")
+
+
 class SpringTable:
     """Springs p = 0..P-1 between nodes ``pairs_p2[p] = (a, b)``.
 
@@ -31,7 +48,7 @@ class SpringTable:
             raise ValueError(f"pairs must have shape (P, 2), got {pairs.shape}")
         if pairs.size and not np.issubdtype(pairs.dtype, np.integer):
             raise ValueError(f"pairs must hold integer node indices, got dtype {pairs.dtype}")
-        pairs = pairs.astype(np.int64)
+        pairs = pairs.astype(np.int64, copy=False)
         n_springs = len(pairs)
         stiffness = np.asarray(stiffness, dtype=np.float64)
         if stiffness.shape not in ((), (n_springs,)):
@@ -54,13 +71,8 @@ class SpringTable:
             if self_p.any():
                 p = _first_bad(self_p)
                 raise ValueError(f"spring {p} joins node {int(pairs[p, 0])} to itself")
-            key = np.sort(pairs, axis=1)
-            order = np.lexsort((key[:, 1], key[:, 0]))
-            same = np.all(key[order[1:]] == key[order[:-1]], axis=1)
-            if same.any():
-                i = _first_bad(same)
-                p, q = sorted((int(order[i]), int(order[i + 1])))
-                raise ValueError(f"springs {p} and {q} both join nodes {tuple(key[order[i]].tolist())}")
+            if not _strictly_sorted(pairs):  # else no two springs can join the same nodes
+                _check_unique(pairs)
             bad_k = ~(np.isfinite(stiffness) & (stiffness >= 0))
             if bad_k.any():
                 p = _first_bad(bad_k)
