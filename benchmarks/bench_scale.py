@@ -44,8 +44,13 @@ def _reset_peak():
         pass
 
 
-def run_one(box, preconditioner, fmax_rel):
-    """Build and solve one size in this process; returns a dict of the measures."""
+def run_one(box, preconditioner, fmax_rel, warm=True):
+    """Build and solve one size in this process; returns a dict of the measures.
+
+    ``warm``: first the same on a 4^3 box, untimed, so that loading the compiled
+    kernels from numba's cache is not counted."""
+    if warm:
+        run_one(4.0, preconditioner, fmax_rel, warm=False)
     from ase_msm import Material, MSMCalculator
     from ase_msm.network import Network, random_points, spatial_order, springs_within
     from ase_msm.rsa import PAPER_ATTEMPTS
@@ -149,8 +154,9 @@ def main(argv=None):
         print(json.dumps(one))
         return
     from bench_kernel import machine
-    print(f"machine: {machine()}; threads: OPENBLAS/OMP/NUMBA = 1; preconditioner {args.preconditioner}; "
-          f"MSMNewton to 1e-8 F_s" if args.fmax_rel == 1e-8 else f"fmax {args.fmax_rel} F_s")
+    task = ("Hardy probes at every node" if args.hardy else
+            f"preconditioner {args.preconditioner}, MSMNewton to max|F| < {args.fmax_rel:g} F_s")
+    print(f"machine: {machine()}; threads: OPENBLAS/OMP/NUMBA = 1; {task}")
     rows = []
     for box in args.boxes:
         if SPRINGS_PER_VOLUME * box**3 > args.max_springs:

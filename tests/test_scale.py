@@ -94,9 +94,14 @@ def test_free_block_is_the_symmetric_projected_jacobian():
     shift = 2.5
     expected = P @ (H + shift * np.eye(dof.size)) @ P + np.eye(dof.size) - P
     assert np.allclose(free_block(lin, free, P_n33[free], shift).toarray(), expected, rtol=0, atol=1e-12)
-    # rigid-body modes are allowed displacements and null vectors of the unstressed H (no cross terms here)
-    modes = rigid_modes(atoms.positions[free], P_n33[free])
-    assert np.allclose(P @ modes, modes)
+    # the rigid-body modes are null vectors of the unstressed body's H (all nodes free)
+    everything = np.arange(len(atoms))
+    unstressed = Linearisation(atoms.positions, atoms.calc.arrays, np.zeros_like(S_p), L_p)
+    identity = np.tile(np.eye(3), (len(atoms), 1, 1))
+    A = free_block(unstressed, everything, identity, 0.0)
+    modes = rigid_modes(atoms.positions, identity)
+    assert np.abs(A @ modes).max() < 1e-12 * abs(A).max() * np.abs(modes).max()
+    assert np.linalg.matrix_rank(modes) == 6
 
 
 def test_bad_preconditioner_is_named():
