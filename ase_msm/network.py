@@ -5,7 +5,6 @@ A network is its nodes (``atoms``, an ase.Atoms whose cell is the box), its spri
 is inner when the sphere of radius ``cutoff`` around it lies inside the box (Section 5).
 """
 import os
-import tempfile
 import zipfile
 
 import numba
@@ -13,7 +12,9 @@ import numpy as np
 from ase import Atoms
 from ase.constraints import FixAtoms
 
-from .checks import finite_points
+from .checks import check_open, finite_points
+from .files import write_atomically
+from .material import D_RANGE
 from .rsa import pairs_within, swept_points
 from .springs import SpringTable
 
@@ -23,7 +24,7 @@ FORMAT = "ase_msm.network/1"
 class Network:
     """Nodes, springs and the inner mask of one body (a box from 0 to ``box``)."""
 
-    def __init__(self, positions, springs, box, cutoff, inner=None):
+    def __init__(self, positions, springs: SpringTable, box, cutoff: float, inner=None):
         positions = finite_points(positions)
         if springs.n_nodes != len(positions):
             raise ValueError(f"spring table is for {springs.n_nodes} nodes, the network has {len(positions)}")
@@ -35,31 +36,39 @@ class Network:
         if self.inner.shape != (len(positions),):
             raise ValueError(f"inner mask has shape {self.inner.shape}, expected ({len(positions)},)")
 
-    def __len__(self):
+    def __len__(self) -> int:
         return len(self.positions)
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (f"Network({len(self)} nodes, {len(self.springs)} springs, "
                 f"{self.springs_per_inner_node:.2f} springs per inner node)")
 
     @property
-    def atoms(self):
+    def atoms(self) -> Atoms:
         """A new ase.Atoms of the nodes, cell = box, non-periodic; non-inner nodes carry FixAtoms."""
+        return self.make_atoms()
+
+    def make_atoms(self, constrained: bool = True) -> Atoms:
+        """A new ase.Atoms of the nodes ("X", mass 1 amu), cell = box, non-periodic, with the
+        per-node array ``inner``.  ``constrained``: the non-inner nodes carry FixAtoms (as
+        ``network.atoms``); False gives a copy without constraints, for tools that refuse or
+        ignore them (matscipy's ``fit_elastic_constants``, ``numerical_hessian``)."""
         atoms = Atoms(symbols=["X"] * len(self), positions=self.positions, cell=np.diag(self.box), pbc=False)
         atoms.set_array("inner", self.inner.astype(np.int8))
-        atoms.set_constraint(FixAtoms(mask=~self.inner))
+        if constrained:
+            atoms.set_constraint(FixAtoms(mask=~self.inner))
         return atoms
 
     @property
-    def springs_per_inner_node(self):
+    def springs_per_inner_node(self) -> float:
         degree = self.springs.degree_n[self.inner]
         return float(degree.mean()) if degree.size else 0.0
 
     @property
-    def volume(self):
+    def volume(self) -> float:
         return float(np.prod(self.box))
 
-    def bulk_region(self):
+    def bulk_region(self) -> tuple[np.ndarray, np.ndarray]:
         """The box shrunk by ``cutoff`` on every side: where the inner nodes are."""
         lo = np.full(3, self.cutoff)
         hi = self.box - self.cutoff
@@ -67,13 +76,13 @@ class Network:
             raise ValueError(f"box {tuple(self.box)} has no bulk: it is thinner than 2 * cutoff = {2 * self.cutoff}")
         return lo, hi
 
-    def bulk_springs(self):
+    def bulk_springs(self) -> np.ndarray:
         """Bool mask of springs whose midpoint lies in the bulk region."""
         lo, hi = self.bulk_region()
         mid = 0.5 * (self.positions[self.springs.pairs_p2[:, 0]] + self.positions[self.springs.pairs_p2[:, 1]])
         return np.all((mid >= lo) & (mid <= hi), axis=1)
 
-    def with_stiffness(self, material, rule="k", density="bulk"):
+    def with_stiffness(self, material, rule: str = "k", density: str = "bulk") -> SpringTable:
         """A spring table with Eq. 15 stiffness for ``material``.
 
         density="bulk": the sum of Eq. 15 runs over the springs whose midpoints lie in
@@ -90,26 +99,21 @@ class Network:
             return self.springs.with_stiffness(material, rule, self.volume)
         raise ValueError(f"density={density!r}; choose 'bulk' or 'body'")
 
-    def save(self, path, overwrite=False):
-        """Write the network to ``path`` (.npz, no pickle), atomically."""
-        path = os.fspath(path)
-        if os.path.exists(path) and not overwrite:
-            raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
+    def save(self, path, overwrite: bool = False, D: float | None = None) -> None:
+        """Write the network to ``path`` (.npz, no pickle), atomically.  ``D``: a dispersion
+        to store with it, which ``ase.io.read`` gives the attached calculator."""
         data = dict(format=np.array(FORMAT), positions=self.positions, box=self.box,
                     cutoff=np.array(self.cutoff), inner=self.inner, **self.springs.save_arrays())
-        folder = os.path.dirname(os.path.abspath(path))
-        fd, tmp = tempfile.mkstemp(dir=folder, suffix=".npz.part")
-        try:
-            with os.fdopen(fd, "wb") as handle:
-                np.savez(handle, **data)
-            os.replace(tmp, path)
-        except BaseException:
-            os.unlink(tmp)
-            raise
+        if D is not None:
+            data["D"] = np.array(check_open("D", D, D_RANGE))
+        write_atomically(path, lambda handle: np.savez(handle, **data), overwrite=overwrite, binary=True)
 
     @classmethod
-    def load(cls, path):
+    def load(cls, path) -> "Network":
         """Read a network written by ``save``; refuses pickles and foreign files."""
+        if os.path.isfile(path) and not zipfile.is_zipfile(path):
+            raise ValueError(f"{path} is not a readable ase_msm network file: not an .npz archive "
+                             "(trajectories and other ASE files are read with ase.io.read)")
         try:
             data = np.load(os.fspath(path), allow_pickle=False)
             if not isinstance(data, np.lib.npyio.NpzFile):  # a bare .npy array
@@ -232,8 +236,8 @@ def spatial_order(positions, cell):
     return positions[np.lexsort((positions[:, 0], key[:, 1], key[:, 2]))]
 
 
-def random_network(box=(10.0, 10.0, 10.0), min_dist=0.46, cutoff=0.885, seed=0, max_rejections=10_000,
-                   attempts=None):
+def random_network(box=(10.0, 10.0, 10.0), min_dist: float = 0.46, cutoff: float = 0.885, seed: int = 0,
+                   max_rejections: int = 10_000, attempts: float | None = None) -> Network:
     """The disordered network of Section 4: random points, springs closer than ``cutoff``.
 
     Defaults are the paper's cube: 10 x 10 x 10, minL = 0.92 * 0.5, maxL = 1.77 * 0.5.
@@ -253,7 +257,7 @@ def random_network(box=(10.0, 10.0, 10.0), min_dist=0.46, cutoff=0.885, seed=0, 
     return Network(positions, springs, box, cutoff)
 
 
-def cubic_lattice_network(shape=(10, 10, 10), spacing=1.0):
+def cubic_lattice_network(shape=(10, 10, 10), spacing: float = 1.0) -> Network:
     """A simple cubic lattice with nearest and next-nearest neighbour springs (18 per inner node).
 
     Node (i, j, k) sits at ((i, j, k) + 0.5) * spacing, so the box (shape * spacing) is
