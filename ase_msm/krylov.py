@@ -168,10 +168,11 @@ class SingularBlockError(ArithmeticError):
 
 
 PRECONDITIONERS = ("auto", "jacobi", "amg")
-# "auto" takes multigrid from this many free nodes on.  Measured (docs/scale.md): up to 1.5M springs a
-# pyamg V-cycle costs 40-50 block-Jacobi iterations and saves only 10-20x in iterations, so multigrid
-# never paid on this machine; the threshold lies beyond what 24 GB holds (AMG needs ~2x the memory).
-AMG_MIN_FREE_NODES = 10_000_000
+# "auto" takes multigrid from this many free nodes on.  Measured (docs/scale.md, CPU seconds of the
+# whole solve): multigrid / block Jacobi = 10 at 55k springs, 2.7 at 1.5M, 1.5 at 12M (17 against 568
+# Krylov iterations); the trend P^-0.28 crosses 1 near 55M springs (~6M free nodes), where multigrid's
+# ~780 B per spring no longer fit in 24 GB.
+AMG_MIN_FREE_NODES = 6_000_000
 
 
 def solve_newton_system(lin, free_f, P_f33, f_f3, rtol, maxiter, shift=0.0, preconditioner="jacobi",

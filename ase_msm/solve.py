@@ -78,8 +78,8 @@ class MSMNewton(Optimizer):
     Krylov solve.  ``run(fmax=...)``, ``attach``, ``trajectory=``, ``logfile=``,
     ``nsteps`` behave as for any ASE optimizer; ``linear_iterations`` counts the
     Krylov iterations so far.  ``preconditioner``: "jacobi" (node blocks, compiled),
-    "amg" (pyamg smoothed aggregation, ``ase_msm.multigrid``; fewer iterations, slower
-    up to 1.5M springs here) or "auto" (block Jacobi below krylov.AMG_MIN_FREE_NODES).
+    "amg" (pyamg smoothed aggregation, ``ase_msm.multigrid``; 30x fewer iterations at
+    12M springs but 1.5x the time and 3.5x the memory here) or "auto" (block Jacobi below krylov.AMG_MIN_FREE_NODES).
 
     A Newton step is backtracked (1, 1/2, 1/4) until the constrained force norm drops
     by the Armijo factor.  When that fails, or the linear solve does (for D = 0 also

@@ -57,14 +57,15 @@ def run_one(box, preconditioner, fmax_rel, warm=True):
     from ase_msm.scenes import expand
     from ase_msm.solve import MSMNewton
 
-    out, times, peaks = {}, {}, {}
+    out, times, cpu_times, peaks = {}, {}, {}, {}
     min_dist, cutoff = 0.46, 0.885
 
     def stage(name, function):
         _reset_peak()
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         result = function()
         times[name] = time.perf_counter() - start
+        cpu_times[name] = time.process_time() - cpu
         peaks[name] = _peak_bytes()
         return result
 
@@ -97,7 +98,7 @@ def run_one(box, preconditioner, fmax_rel, warm=True):
 
     stage("solve", solve)
     out.update(box=box, nodes=len(net), springs=len(springs), per_inner=net.springs_per_inner_node,
-               times=times, peaks=peaks)
+               times=times, cpu_times=cpu_times, peaks=peaks)
     return out
 
 
@@ -136,6 +137,8 @@ def table(rows):
             print(f"{name} time grows as P^{slope:.2f} over this range")
         slope = np.polyfit(logP, np.log([max(r["peaks"].values()) for r in rows]), 1)[0]
         print(f"peak memory grows as P^{slope:.2f}")
+    print("CPU seconds of this process per stage (the cores are shared): " + "; ".join(
+        f"box {r['box']:.0f}: " + " ".join(f"{s} {r['cpu_times'][s]:.1f}" for s in STAGES) for r in rows if "cpu_times" in r))
     print("per-stage peak (GB, everything alive in that stage): " + "; ".join(
         f"box {r['box']:.0f}: " + " ".join(f"{s} {r['peaks'][s] / 1e9:.2f}" for s in STAGES) for r in rows))
 
