@@ -126,3 +126,19 @@ def test_chunked_bond_matrix_is_bitwise_the_whole(small_random):
     assert np.allclose(whole.toarray(), dense, rtol=1e-12, atol=1e-14)
     with pytest.raises(ValueError, match="chunk=0"):
         bond_matrix(x, x, pairs, radius, chunk=0)
+
+
+def test_springs_between_fixed_nodes_do_not_touch_the_free_block():
+    """MSMNewton keeps every spring when most touch a free node: H v on the free nodes is the same."""
+    for nu in (0.25, 0.3):
+        atoms = _scene(nu, box=4.0)
+        arrays = atoms.calc.arrays
+        S_p, L_p = atoms.calc.spring_tensions(atoms)
+        free = np.flatnonzero(np.einsum("nii->n", allowed_projectors(atoms)) > 0.5)
+        touches = np.isin(arrays.a_p, free) | np.isin(arrays.b_p, free)
+        assert not touches.all()
+        v = np.zeros((len(atoms), 3))
+        v[free] = np.random.default_rng(1).normal(size=(len(free), 3))
+        kept = Linearisation(atoms.positions, arrays, S_p, L_p, touches).matvec(v)[free]
+        every = Linearisation(atoms.positions, arrays, S_p, L_p).matvec(v)[free]
+        assert np.allclose(every, kept, rtol=0, atol=1e-12 * np.abs(kept).max())
