@@ -2,9 +2,12 @@
 
 The names below are imported on first use (PEP 562), so ``import ase_msm`` and the ASE
 plugin hook (``ase_msm.plugin``, loaded whenever ASE reads or writes a file) stay cheap.
+``import ase_msm`` registers the calculator name: ``get_calculator_class("msm")`` works.
 """
 import importlib
 from typing import TYPE_CHECKING
+
+from . import plugin  # noqa: F401  (registers "msm" with ASE; imports only ASE)
 
 _EXPORTS = {
     "ConvergenceError": "solve", "MSMNewton": "solve", "curvature_scale": "solve",

@@ -8,19 +8,22 @@ optimizer that line-searches on it can stall.  Use FIRE, LBFGS (no line search, 
 too but costs a dense 3N x 3N eigendecomposition per step (see docs/ase.md).
 """
 import numpy as np
-from ase.calculators.calculator import (Calculator, PropertyNotImplementedError, all_changes, external_calculators,
-                                        register_calculator_class)
+from ase.calculators.calculator import Calculator, PropertyNotImplementedError, all_changes
 
 from .checks import check_open, check_positive
 from .forces import KernelPass, SpringArrays, spring_virials
 from .jacobian import Linearisation
 from .material import D_RANGE, Material
+from .plugin import register_calculator
 from .springs import SpringTable
 from .state import snapshot, system_changes
 
 
 class SpringCollapseError(ValueError):
     """A spring shrank below the allowed fraction of its rest length."""
+
+
+PARAMETERS = ("springs", "material", "D", "volume", "min_length_ratio")
 
 
 class MSMCalculator(Calculator):
@@ -31,12 +34,22 @@ class MSMCalculator(Calculator):
     from ``material`` (a Material, or its ``todict()``) or ``D`` directly (exactly one of
     the two); ``volume`` for the stress (None: the cell volume); ``min_length_ratio``: a
     spring shorter than this fraction of its rest length raises SpringCollapseError.
+    Any other keyword raises TypeError (ASE's own ``label``, ``directory``, ``atoms`` and
+    ``restart`` are passed on to ase's Calculator).
+
+    **Only the material's D is used.**  The stiffness lives in the spring table
+    (``Network.with_stiffness(material)``, Eq. 15), so ``calc.set(material=Material(K=200,
+    nu=0.1))`` after K = 100 changes D (from nu) but not the springs' k: the forces are those
+    of K = 100.  For another modulus, set a new table: ``calc.springs =
+    net.with_stiffness(new_material)``.  ``repr(calc)`` says so and shows the table's k.
 
     ``calc.set(name=value)`` or assigning ``calc.springs``, ``calc.material``, ``calc.D``,
     ``calc.volume`` or ``calc.min_length_ratio`` validates the value, drops the results
     and takes effect at the next call; setting ``material`` clears ``D`` and vice versa,
-    and ``calc.D`` follows the material.  ``todict()`` is what
-    ``MSMCalculator(**calc.todict())`` needs to rebuild the same calculator.
+    and ``calc.D`` follows the material.  ``todict()`` is small (material or D, volume,
+    min_length_ratio; no springs), as ASE writes it into every trajectory frame and ase.db
+    row; ``todict(springs=True)`` adds the table, and ``MSMCalculator(**calc.todict(springs=True))``
+    rebuilds the same calculator.
 
     Properties: energy (= free_energy), forces, stress (virial over the volume, ASE
     sign: tension positive, Voigt xx yy zz yz xz xy) and stresses (each spring's
@@ -65,6 +78,10 @@ class MSMCalculator(Calculator):
 
     def set(self, **kwargs):
         """Set parameters (validated); any change drops the results.  Returns the changed ones."""
+        unknown = sorted(set(kwargs) - set(PARAMETERS))
+        if unknown:
+            raise TypeError(f"MSMCalculator has no parameter {', '.join(map(repr, unknown))}; "
+                            f"the parameters are {', '.join(PARAMETERS)}")
         if "springs" in kwargs:
             kwargs["springs"] = _spring_table(kwargs["springs"])
         if kwargs.get("material") is not None:
@@ -91,11 +108,23 @@ class MSMCalculator(Calculator):
             self._pass = None
         return changed
 
+    def todict(self, skip_default: bool = True, springs: bool = False) -> dict:
+        """The parameters as plain values (ASE's ``todict``), without the spring table unless
+        ``springs=True``: ASE's Trajectory writes ``todict()`` into every frame and ase.db into
+        every row, and the table of the paper cube is ~3 MB.  ``MSMCalculator(**calc.todict(
+        springs=True))`` rebuilds the calculator (bit-identical forces)."""
+        dct = super().todict(skip_default)
+        if not springs:
+            del dct["springs"]
+        return dct
+
     def __repr__(self) -> str:
-        material = "" if self.material is None else f", material={self.material!r}"
+        k_p = self.springs.stiffness_p
+        stiffness = f", k {k_p.min():.4g}..{k_p.max():.4g} eV/Å^2" if len(k_p) else ""
+        source = "" if self.material is None else f" (only this D is used, of material={self.material!r})"
         volume = "cell" if self.volume is None else f"{self.volume:.6g}"
-        return (f"MSMCalculator({len(self.springs)} springs, {self.springs.n_nodes} nodes, "
-                f"D={self.D:.6g}{material}, volume={volume})")
+        return (f"MSMCalculator({len(self.springs)} springs{stiffness}, {self.springs.n_nodes} nodes, "
+                f"D={self.D:.6g}{source}, volume={volume})")
 
     springs = property(lambda self: self.parameters["springs"], lambda self, value: self.set(springs=value),
                        doc="The SpringTable (assigning one resets the results).")
@@ -214,8 +243,7 @@ class MSMCalculator(Calculator):
         H = Linearisation(self._pass.positions, self.arrays, S_p, L_p).hessian()
         return H if format == "sparse" else H.toarray()
 
-if "msm" not in external_calculators:  # ase.calculators.calculator.get_calculator_class("msm")
-    register_calculator_class("msm", MSMCalculator)
+register_calculator(MSMCalculator)  # get_calculator_class("msm") is this class from now on
 
 
 def _spring_table(value):

@@ -1,15 +1,25 @@
-"""ase_msm's hook into ASE's public plugin interface (entry-point group ``ase.ioformats``).
+"""ase_msm's hooks into ASE's public plugin interfaces: the io format and the calculator name.
 
-``network_format`` registers the io format ``msm-network``: ``ase.io.read("net.npz")``,
-``ase gui net.npz`` and ``ase convert net.npz net.traj`` open a file written by
-``Network.save`` (reader and writer in ``ase_msm.aseio``).  ASE loads this module whenever
-it sets up its io formats, so it imports nothing but ASE's ExternalIOFormat; ASE 3.30
-also lists the format under ase_msm in ``ase info --plugins``.  The calculator registers
-itself by name (``get_calculator_class("msm")``) when ``ase_msm.calculator`` is imported,
-which reading a network file does.  See docs/ase.md for why there is no calculator entry
-point.
+``network_format`` (entry-point group ``ase.ioformats``) registers the io format
+``msm-network``: ``ase.io.read("net.npz")``, ``ase gui net.npz`` and ``ase convert net.npz
+net.traj`` open a file written by ``Network.save`` (reader and writer in ``ase_msm.aseio``);
+ASE 3.30 lists it under ase_msm in ``ase info --plugins``.
+
+``register_calculator()`` puts the name "msm" into ASE's calculator registry
+(``register_calculator_class``; ASE 3.30 has no calculator entry point).  ``import ase_msm``
+calls it, and so does every ``import ase.io`` (its entry point imports the package), so
+``get_calculator_class("msm")`` works in any process that has ase_msm installed.  Until
+``ase_msm.calculator`` is imported the name holds ``MSMCalculatorLoader``, a stand-in that
+loads it on first use: calling it builds an MSMCalculator, ``isinstance`` and class
+attributes answer for MSMCalculator.  Importing ``ase_msm.calculator`` (directly, or through
+any ase_msm use that builds a calculator, e.g. ``ase.io.read("net.npz")``) replaces the
+stand-in with the class itself.  This module imports only ASE, as ASE loads it whenever it
+sets up its io formats: numba and the kernel load on first use.
 """
+from ase.calculators.calculator import external_calculators, register_calculator_class
 from ase.utils.plugins import ExternalIOFormat
+
+NAME = "msm"
 
 network_format = ExternalIOFormat(
     desc="ase_msm mass-spring network (Network.save .npz: nodes, springs, inner mask)",
@@ -17,3 +27,42 @@ network_format = ExternalIOFormat(
     module="ase_msm.aseio",
     ext="npz",
 )
+
+
+class _LoadOnUse(type):
+    """Metaclass of the stand-in: each use imports ase_msm.calculator and forwards to MSMCalculator."""
+
+    def _target(cls):
+        from .calculator import MSMCalculator
+
+        return MSMCalculator
+
+    def __call__(cls, *args, **kwargs):
+        return cls._target()(*args, **kwargs)
+
+    def __instancecheck__(cls, instance):
+        return isinstance(instance, cls._target())
+
+    def __subclasscheck__(cls, subclass):
+        return issubclass(subclass, cls._target())
+
+    def __getattr__(cls, name):
+        return getattr(cls._target(), name)
+
+
+class MSMCalculatorLoader(metaclass=_LoadOnUse):
+    """What ``get_calculator_class("msm")`` gives before ``ase_msm.calculator`` is imported:
+    calling it returns an ``ase_msm.calculator.MSMCalculator`` (see the module docstring)."""
+
+
+def register_calculator(cls=None) -> None:
+    """Register ``cls`` (default: the stand-in) as ASE's calculator "msm"; the class replaces
+    the stand-in, and nothing replaces the class."""
+    current = external_calculators.get(NAME)
+    if current is None:
+        register_calculator_class(NAME, cls or MSMCalculatorLoader)
+    elif current is MSMCalculatorLoader and cls is not None:
+        external_calculators[NAME] = cls
+
+
+register_calculator()

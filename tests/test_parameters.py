@@ -89,7 +89,7 @@ def test_bad_settings_raise_and_change_nothing(strained_atoms, bad, message):
 def test_todict_rebuilds_identical_forces(strained_atoms):
     atoms, springs, material = strained_atoms
     atoms.calc.set(volume=123.0)
-    dct = atoms.calc.todict()
+    dct = atoms.calc.todict(springs=True)
     assert set(dct) == {"springs", "material", "volume"}  # min_length_ratio is the default
     rebuilt = MSMCalculator(**dct)
     assert isinstance(rebuilt.springs, SpringTable) and rebuilt.material == material
@@ -101,6 +101,49 @@ def test_todict_rebuilds_identical_forces(strained_atoms):
     assert np.array_equal(other.get_forces(), atoms.get_forces())
 
 
+def test_plain_todict_is_small_and_names_the_rest(strained_atoms):
+    atoms, springs, material = strained_atoms
+    atoms.calc.set(volume=123.0, min_length_ratio=0.01)
+    dct = atoms.calc.todict()
+    assert dct == {"material": material.todict(), "volume": 123.0, "min_length_ratio": 0.01}
+    assert len(encode(dct)) < 200  # what ASE writes into every trajectory frame and ase.db row
+    atoms.calc.D = 0.1
+    assert atoms.calc.todict() == {"D": 0.1, "volume": 123.0, "min_length_ratio": 0.01}
+    rebuilt = MSMCalculator(springs, **atoms.calc.todict())
+    assert rebuilt.D == 0.1 and rebuilt.volume == 123.0 and rebuilt.min_length_ratio == 0.01
+
+
+@pytest.mark.parametrize("make", [
+    lambda springs: MSMCalculator(springs, D=0.0, foo=1),
+    lambda springs: MSMCalculator(springs, D=0.0).set(fmax=1e-3),
+])
+def test_unknown_keywords_raise_naming_them(strained_atoms, make):
+    _, springs, _ = strained_atoms
+    with pytest.raises(TypeError, match=r"no parameter '(foo|fmax)'; the parameters are springs, material, D, "
+                                         r"volume, min_length_ratio"):
+        make(springs)
+
+
+def test_ase_base_keywords_still_work(strained_atoms, tmp_path):
+    atoms, springs, _ = strained_atoms
+    other = atoms.copy()
+    calc = MSMCalculator(springs, D=0.0, label="msm", directory=str(tmp_path), atoms=other)
+    assert other.calc is calc and calc.directory == str(tmp_path) and calc.label.endswith("msm")
+    assert np.isfinite(other.get_potential_energy())
+
+
+def test_material_K_acts_only_through_the_table(strained_atoms):
+    atoms, springs, material = strained_atoms
+    before = atoms.get_forces().copy()
+    stiffer = Material(K=2 * material.K, nu=material.nu)  # same nu: same D, other K
+    assert stiffer.D == material.D
+    atoms.calc.set(material=stiffer)
+    assert np.array_equal(atoms.get_forces(), before)  # K lives in the spring table only
+    assert "only this D is used" in repr(atoms.calc)
+    assert f"k {springs.stiffness_p.min():.4g}..{springs.stiffness_p.max():.4g}" in repr(atoms.calc)
+    assert "Only the material's D is used" in MSMCalculator.__doc__
+
+
 def test_reprs_show_the_physics(strained_atoms):
     atoms, springs, material = strained_atoms
     text = repr(atoms.calc)
@@ -108,3 +151,25 @@ def test_reprs_show_the_physics(strained_atoms):
     assert f"D={material.D:.6g}" in text
     for name in ("K", "nu", "C", "D", "E"):
         assert f"{name}={getattr(material, name):.6g}" in repr(material)
+
+
+def test_trajectory_frames_and_db_rows_stay_small(strained_atoms, tmp_path):
+    """ASE writes calc.todict() into every Trajectory frame and ase.db row: no spring table there."""
+    import ase.io
+    from ase.db import connect
+    from ase.optimize import FIRE
+
+    atoms, springs, material = strained_atoms
+    table_bytes = sum(a.nbytes for a in springs.save_arrays().values())
+    FIRE(atoms, trajectory=str(tmp_path / "r.traj"), logfile=None).run(fmax=1e-12, steps=9)
+    frames = ase.io.read(tmp_path / "r.traj", ":")
+    assert len(frames) == 10
+    per_frame = (tmp_path / "r.traj").stat().st_size / len(frames)
+    positions_bytes = atoms.positions.nbytes
+    assert per_frame < 4 * positions_bytes + 4096 < table_bytes  # positions, forces, stress, momenta
+    assert frames[-1].calc.name == "msm" and frames[-1].calc.parameters == atoms.calc.todict()
+    assert np.array_equal(frames[-1].get_forces(apply_constraint=False), atoms.get_forces(apply_constraint=False))
+    with connect(tmp_path / "r.db") as db:
+        row_id = db.write(atoms)
+    row = connect(tmp_path / "r.db").get(row_id)
+    assert row.calculator == "msm" and row.calculator_parameters == atoms.calc.todict()
