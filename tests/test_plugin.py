@@ -5,6 +5,7 @@ directory placed first on PYTHONPATH (importlib.metadata keeps the first distrib
 a name), so it checks this source tree's declarations whatever version is installed.
 """
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -45,6 +46,26 @@ def run(env, *args):
                           cwd=ROOT / "tests").stdout
 
 
+def plugin_section(out, package):
+    """The block ``ase info --plugins`` prints for ``package``: from its header line
+    ("<package> <version> — <summary>" over a rule of '=') to the next blank-line gap.
+    Paths earlier in the output (a venv inside a checkout named like the package) do not match."""
+    match = re.search(rf"^{re.escape(package)} \S+ \u2014 .*\n=+\n(.*?)(?:\n\n\n|\Z)", out, re.M | re.S)
+    assert match, f"no plugin section for {package} in:\n{out}"
+    return match.group(1)
+
+
+def test_plugin_section_ignores_paths_named_like_the_package():
+    out = ("python-3.11.7            /home/me/ase_msm/.venv/bin/python3\n"
+           "ase_msm-0.1.0            /home/me/ase_msm/ase_msm\n\n\n"
+           "ase 3.30.0 \u2014 Atomic Simulation Environment\n=====\n\nProvides:\n\n"
+           "IOFormatPlugin\n--------------\ncif, xyz\n\n\n"
+           "ase_msm 0.1.0 \u2014 Disordered mass-spring models\n=====\n\nProvides:\n\n"
+           "IOFormatPlugin\n--------------\nmsm-network\n")
+    section = plugin_section(out, "ase_msm")
+    assert "msm-network" in section and "cif" not in section and "/home" not in section
+
+
 def test_ase_reads_lists_and_converts_network_files(env, network_file, tmp_path):
     network, path = network_file
     traj = tmp_path / "net.traj"
@@ -68,10 +89,32 @@ main(args=["info", "--plugins"])
 """
     out = run(env, "-c", script)
     assert out.splitlines()[0].split() == ["read", str(len(network)), "1"]
-    listing = out[out.index("ase_msm"):]  # ASE lists the package with the format it provides
-    assert "IOFormatPlugin" in listing.split("\n\n\n")[0] and "msm-network" in listing
+    section = plugin_section(out, "ase_msm")  # ASE lists the package with the format it provides
+    assert re.search(r"^IOFormatPlugin\n-+\n.*\bmsm-network\b", section, re.M), section
     from ase.io import read
 
     frame = read(traj)
     assert len(frame) == len(network) and (frame.positions == network.positions).all()
     assert len(frame.constraints[0].index) == int((~network.inner).sum())
+
+
+def test_import_ase_msm_registers_the_calculator_without_numba(env):
+    script = f"""
+import sys
+import ase_msm
+assert "numba" not in sys.modules and "ase_msm.calculator" not in sys.modules, "import ase_msm must stay light"
+from ase.calculators.calculator import get_calculator_class
+from ase_msm.springs import SpringTable
+cls = get_calculator_class("msm")
+springs = SpringTable([[0, 1]], 2.0, [1.0])
+calc = cls(springs, D=0.1)
+from ase_msm.calculator import MSMCalculator
+assert type(calc) is MSMCalculator and isinstance(calc, cls) and issubclass(MSMCalculator, cls)
+assert cls.implemented_properties == MSMCalculator.implemented_properties
+assert get_calculator_class("msm") is MSMCalculator  # the class replaced the stand-in
+print("ok")
+"""
+    assert run(env, "-c", script).split() == ["ok"]
+    light = run(env, "-c", "import sys, ase.io; from ase.calculators.calculator import get_calculator_class; "
+                "print(get_calculator_class('msm').__name__, 'numba' in sys.modules)")
+    assert light.split() == ["MSMCalculatorLoader", "False"]  # the io entry point alone registers the name
