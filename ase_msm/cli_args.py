@@ -8,10 +8,12 @@ value is an argparse error (usage line, exit code 2, no traceback) at parse time
 
 ``database`` checks a ``--db`` name (a .db or .json file that, if it exists, opens as an
 ase.db; or a server URL).  ``add_common_options(parser, outputs=True)`` adds ``--quiet`` (and ``--overwrite``);
-``check_outputs(parser, args, *names)`` refuses, at parse time, an output file that exists
-(without ``--overwrite``) or whose folder is missing; ``atomic_output(path)`` yields a
-temporary name in the same folder and renames it to ``path`` only when the block
-succeeds, so a failed or interrupted run leaves no partial file.  ``quiet(args)`` is a
+``check_outputs(parser, args, *names)`` refuses, at parse time, an output that is a folder,
+whose folder is missing, whose extension ase_msm does not write for that option
+(``--output``: .traj; ``--plot``: what matplotlib saves) or that exists (without
+``--overwrite``); ``atomic_output(path)`` (from ``ase_msm.files``) yields a temporary name
+in the same folder and renames it to ``path`` only when the block succeeds, so a failed or
+interrupted run leaves no partial file.  ``quiet(args)`` is a
 context manager that silences standard output with ``--quiet``.
 """
 import argparse
@@ -19,8 +21,8 @@ import contextlib
 import io
 import math
 import os
-import tempfile
 
+from .files import atomic_output  # noqa: F401  (the CLI's atomic writes; lives with the other in files.py)
 from .material import D_RANGE, NU_RANGE
 
 
@@ -82,6 +84,8 @@ def database(text: str) -> str:
     existing file must open as a database (rows are appended to it)."""
     if text.startswith(("postgresql://", "mysql://", "mariadb://")):
         return text
+    if os.path.isdir(text):
+        raise argparse.ArgumentTypeError(f"{text} is a folder; give a file name")
     if os.path.splitext(text)[1] not in (".db", ".json"):
         raise argparse.ArgumentTypeError(f"{text}: use a .db (SQLite) or .json file, or a postgresql:// URL")
     if os.path.exists(text):
@@ -101,42 +105,51 @@ def add_common_options(parser: argparse.ArgumentParser, outputs: bool = True) ->
         parser.add_argument("--overwrite", action="store_true", help="replace existing output files")
 
 
+TRAJECTORY_EXTENSIONS = (".traj",)  # the scenes write ASE's Trajectory (ulm) format only
+
+
+def plot_extensions() -> tuple[str, ...]:
+    """The file extensions matplotlib's savefig writes (empty when matplotlib is missing)."""
+    try:
+        from matplotlib.backend_bases import FigureCanvasBase
+    except ImportError:
+        return ()
+    return tuple(sorted("." + ext for ext in FigureCanvasBase.get_supported_filetypes()))
+
+
+def output_extensions(name: str) -> tuple[str, ...]:
+    """The extensions ase_msm can write for the output option ``name`` (empty: not checked)."""
+    if name == "output":
+        return TRAJECTORY_EXTENSIONS
+    if name == "plot":
+        return plot_extensions()
+    return ()
+
+
 def check_outputs(parser: argparse.ArgumentParser, args: argparse.Namespace, *names: str,
                   append: tuple = ("db",)) -> None:
     """argparse errors for the output options ``names`` (values '' or None: no file).
 
-    Options in ``append`` (a database collects rows) may name an existing file."""
+    Refused: a folder (``--output .``), a missing folder, an extension that ase_msm does
+    not write for that option (``output_extensions``; the message lists the allowed ones),
+    and an existing file without ``--overwrite``.  Options in ``append`` (a database
+    collects rows) may name an existing file."""
     for name in names:
         path = getattr(args, name)
         if not path:
             continue
         folder = os.path.dirname(os.path.abspath(path))
         option = "--" + name.replace("_", "-")
+        if os.path.isdir(path):
+            parser.error(f"{option} {path} is a folder; give a file name")
         if not os.path.isdir(folder):
             parser.error(f"{option} {path}: the folder {folder} does not exist")
+        allowed = output_extensions(name)
+        if allowed and os.path.splitext(path)[1].lower() not in allowed:
+            parser.error(f"{option} {path}: ase_msm cannot write that format here; "
+                         f"use a name ending in {', '.join(allowed)}")
         if os.path.exists(path) and name not in append and not getattr(args, "overwrite", False):
             parser.error(f"{option} {path} exists; pass --overwrite or choose another name")
-
-
-@contextlib.contextmanager
-def atomic_output(path: str):
-    """Yield a temporary path beside ``path`` (same extension); rename it to ``path`` on
-    success, delete it on any error or interrupt.  ``path`` None or '': yields None."""
-    if not path:
-        yield None
-        return
-    path = os.fspath(path)
-    folder, base = os.path.split(os.path.abspath(path))
-    stem, ext = os.path.splitext(base)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{stem}.", suffix=f".part{ext}")
-    os.close(fd)
-    os.unlink(tmp)  # writers that refuse an existing file (ours do) get a fresh name
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 @contextlib.contextmanager

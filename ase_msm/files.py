@@ -1,7 +1,16 @@
-"""Writing output files atomically, never overwriting one unasked."""
+"""Writing output files atomically, never overwriting one unasked.
+
+Two forms share the checks and the temporary name (a hidden ``.<stem>.<random>.part<ext>``
+beside the target, so writers that pick the format from the extension still can):
+``write_atomically(path, write)`` hands ``write`` an open handle; ``atomic_output(path)``
+is a context manager yielding a temporary *path*, for writers that open the file
+themselves (ASE's Trajectory, matplotlib's savefig).  Either way the target appears only
+when the writing succeeded, and a failure or interrupt leaves neither it nor the temporary.
+"""
+import contextlib
 import os
 import tempfile
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from typing import IO
 
 from ase import Atoms
@@ -18,6 +27,33 @@ def check_fresh(path: PathLike, overwrite: bool = False) -> str:
     return path
 
 
+def check_target(path: PathLike, overwrite: bool = False) -> str:
+    """``check_fresh``, and ``path`` must name a file (not a folder) in an existing folder:
+    IsADirectoryError / FileNotFoundError otherwise.  Returns ``path`` as a string."""
+    path = check_fresh(path, overwrite)
+    if os.path.isdir(path):
+        raise IsADirectoryError(f"cannot write {path}: it is a folder; give a file name")
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise FileNotFoundError(f"cannot write {path}: folder {folder} does not exist")
+    return path
+
+
+def _temporary(path: str) -> tuple[int, str]:
+    """A new hidden file beside ``path`` with the same extension: (descriptor, name)."""
+    folder, base = os.path.split(os.path.abspath(path))
+    stem, ext = os.path.splitext(base)
+    return tempfile.mkstemp(dir=folder, prefix=f".{stem}.", suffix=f".part{ext}")
+
+
+def _move_into_place(tmp: str, path: str, overwrite: bool) -> None:
+    if overwrite:
+        os.replace(tmp, path)
+    else:
+        os.link(tmp, path)  # fails if path appeared meanwhile: no silent overwrite
+        os.unlink(tmp)
+
+
 def write_atomically(path: PathLike, write: Callable[[IO], object], overwrite: bool = False,
                      binary: bool = False) -> str:
     """Call ``write(handle)`` on a temporary file next to ``path``, then move it into place.
@@ -25,25 +61,39 @@ def write_atomically(path: PathLike, write: Callable[[IO], object], overwrite: b
     An existing ``path`` raises FileExistsError unless ``overwrite``; a failing ``write``
     leaves no file behind (neither ``path`` nor the temporary).  Returns ``path``.
     """
-    path = check_fresh(path, overwrite)
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise FileNotFoundError(f"cannot write {path}: folder {folder} does not exist")
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix="." + os.path.basename(path) + ".", suffix=".part")
+    path = check_target(path, overwrite)
+    fd, tmp = _temporary(path)
     try:
         with os.fdopen(fd, "wb" if binary else "w") as handle:
             write(handle)
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file the usual mode
-        if overwrite:
-            os.replace(tmp, path)
-        else:
-            os.link(tmp, path)  # fails if path appeared meanwhile: no silent overwrite
-            os.unlink(tmp)
+        _move_into_place(tmp, path, overwrite)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
     return path
+
+
+@contextlib.contextmanager
+def atomic_output(path: PathLike | None, overwrite: bool = True) -> Iterator[str | None]:
+    """Yield a temporary path beside ``path`` (same extension, not yet existing); rename it
+    to ``path`` when the block succeeds, delete it on any error or interrupt.  ``path`` None
+    or '': yields None.  A folder, a missing folder, or (``overwrite=False``) an existing
+    file raise before the block runs; the CLI checks these at parse time (``check_outputs``)."""
+    if not path:
+        yield None
+        return
+    path = check_target(path, overwrite)
+    fd, tmp = _temporary(path)
+    os.close(fd)
+    os.unlink(tmp)  # writers that refuse an existing file (ours do) get a fresh name
+    try:
+        yield tmp
+        _move_into_place(tmp, path, overwrite)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
 
 
 FRAME_FORMATS = {".traj": ("traj", True), ".xyz": ("extxyz", False), ".extxyz": ("extxyz", False)}

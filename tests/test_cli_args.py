@@ -86,6 +86,64 @@ def test_failed_or_interrupted_run_leaves_no_file(capsys, tmp_path, monkeypatch)
         assert os.listdir(tmp_path) == []  # neither c.traj nor the temporary file
 
 
+@pytest.mark.parametrize("argv", [
+    ["demo", "--output", "{folder}", "--overwrite"], ["demo", "--output", "."],
+    ["variants", "--plot", "{folder}", "--overwrite"], ["young", "--sweep", "--plot", "{folder}"],
+    ["cube", "--db", "{folder}"], ["cube", "--db", "{folder}.db"],
+])
+def test_a_folder_is_refused_at_parse_time(capsys, tmp_path, monkeypatch, argv):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out.db").mkdir()
+    argv = [arg.format(folder="out") for arg in argv]
+    exits_with_usage_error(capsys, argv, "is a folder; give a file name")
+    assert sorted(os.listdir(tmp_path)) == ["out", "out.db"] and os.listdir(tmp_path / "out") == []
+
+
+@pytest.mark.parametrize("argv, allowed", [
+    (["demo", "--output", "out.xyz"], ".traj"),
+    (["demo", "--output", "out"], ".traj"),
+    (["variants", "--plot", "bars.txt"], ".png"),
+    (["young", "--sweep", "--plot", "sweep.traj"], ".pdf"),
+])
+def test_output_extension_must_be_one_ase_msm_writes(capsys, tmp_path, monkeypatch, argv, allowed):
+    monkeypatch.chdir(tmp_path)
+    err = exits_with_usage_error(capsys, argv, "cannot write that format here; use a name ending in")
+    assert allowed in err and os.listdir(tmp_path) == []
+
+
+def test_the_extensions_offered_are_written(tmp_path):
+    """Every extension the --plot check allows is one matplotlib's savefig writes; --output's is a Trajectory."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from ase.io.formats import filetype
+
+    from ase_msm.cli_args import TRAJECTORY_EXTENSIONS, plot_extensions
+    figure = plt.figure(figsize=(1, 1))
+    for ext in (".png", ".pdf", ".svg", ".jpg"):
+        assert ext in plot_extensions()
+        figure.savefig(tmp_path / f"f{ext}")
+    plt.close(figure)
+    with atomic_output(tmp_path / f"c{TRAJECTORY_EXTENSIONS[0]}") as path:
+        from ase import Atoms
+        from ase.io import Trajectory
+
+        with Trajectory(path, "w") as traj:
+            traj.write(Atoms("X"))
+    assert filetype(str(tmp_path / "c.traj")) == "traj"
+
+
+def test_atomic_output_refuses_a_folder_before_the_block(tmp_path):
+    ran = []
+    for target, error in ((tmp_path, IsADirectoryError), (tmp_path / "no" / "x.traj", FileNotFoundError)):
+        with pytest.raises(error, match="folder"):
+            with atomic_output(target):
+                ran.append(True)
+    assert ran == [] and os.listdir(tmp_path) == []
+
+
 def test_atomic_output_replaces_only_on_success(tmp_path):
     target = tmp_path / "out.txt"
     target.write_text("old")
