@@ -9,19 +9,42 @@ nu = 0.49, 0.25, 0 and -0.99.  Writes into OUT (default ./springs_out, must not 
   nu0.data + nu0.bonds        LAMMPS data file (bonds) + dump local of per-spring values (OVITO)
   nu0.vtp                     VTK PolyData: springs as lines with the values as cell data (ParaView)
 
-Run: python examples/see_springs.py [OUT]   (about 20 s, most of it relaxing nu = 0.49)
+Run: python examples/see_springs.py [OUT] [--overwrite]   (about 20-35 s, most of it relaxing nu = 0.49)
 """
+import argparse
 import os
-import sys
 
-from ase_msm import Material, hardy_stresses, random_network
-from ase_msm import springexport as se
-from ase_msm import springview as sv
-from ase_msm.scenes import uniaxial_atoms
-from ase_msm.solve import MSMNewton
+FILES = ("figure3.png", "nu0_nodes.xyz", "nu0_springs.xyz", "nu0.data", "nu0.bonds", "nu0.vtp")
 
-out = sys.argv[1] if len(sys.argv) > 1 else "springs_out"
-os.makedirs(out)  # refuses an existing folder: nothing is overwritten
+
+def parse_args(argv=None) -> argparse.Namespace:
+    """OUT must be a new folder, or (with --overwrite) an existing one whose files of the
+    list above get replaced; anything else is an argparse error (exit 2) before any work."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("out", nargs="?", default="springs_out", help="folder for the files " + ", ".join(FILES))
+    parser.add_argument("--overwrite", action="store_true", help="write into an existing OUT, replacing its files")
+    args = parser.parse_args(argv)
+    parent = os.path.dirname(os.path.abspath(args.out))
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        parser.error(f"{args.out} exists and is not a folder")
+    if os.path.isdir(args.out) and not args.overwrite:
+        parser.error(f"{args.out} exists; pass --overwrite to replace its files, or choose another folder")
+    if not os.path.isdir(parent):
+        parser.error(f"the folder {parent} (for {args.out}) does not exist")
+    return args
+
+
+args = parse_args()  # before the heavy imports: --help and bad arguments answer at once
+from ase_msm import Material, hardy_stresses, random_network  # noqa: E402
+from ase_msm import springexport as se  # noqa: E402
+from ase_msm import springview as sv  # noqa: E402
+from ase_msm.scenes import uniaxial_atoms  # noqa: E402
+from ase_msm.solve import MSMNewton  # noqa: E402
+
+out = args.out
+os.makedirs(out, exist_ok=True)
+replace = args.overwrite  # each file is replaced atomically, and only when it is written
 network = random_network(seed=1)
 rows, labels = [], []
 for nu in (0.49, 0.25, 0.0, -0.99):
@@ -30,15 +53,16 @@ for nu in (0.49, 0.25, 0.0, -0.99):
     MSMNewton(atoms, logfile=None).run(fmax=1e-6)
     rows.append(atoms)
     labels.append(f"ν = {nu:g} (D = {material.D:.3f})")
-sv.plot_force_parts(rows, os.path.join(out, "figure3.png"), labels=labels)
+sv.plot_force_parts(rows, os.path.join(out, "figure3.png"), labels=labels, overwrite=replace)
 
 atoms = rows[2]  # nu = 0
 atoms.get_stress()  # so that the node file carries the stress too
 fields = sv.node_fields(atoms, network.positions, hardy_stresses(atoms))
-sv.write_node_extxyz(os.path.join(out, "nu0_nodes.xyz"), atoms, fields)
+sv.write_node_extxyz(os.path.join(out, "nu0_nodes.xyz"), atoms, fields, overwrite=replace)
 values = sv.spring_values(atoms)
-sv.write_spring_midpoints(os.path.join(out, "nu0_springs.xyz"), atoms, values, select_p=sv.slab_springs(atoms))
-se.write_lammps_data(os.path.join(out, "nu0.data"), atoms)
-se.write_lammps_bond_values(os.path.join(out, "nu0.bonds"), atoms, values)
-se.write_vtp(os.path.join(out, "nu0.vtp"), atoms, values, node_fields=fields)
-print("wrote", ", ".join(sorted(os.listdir(out))), "in", out)
+sv.write_spring_midpoints(os.path.join(out, "nu0_springs.xyz"), atoms, values, select_p=sv.slab_springs(atoms),
+                          overwrite=replace)
+se.write_lammps_data(os.path.join(out, "nu0.data"), atoms, overwrite=replace)
+se.write_lammps_bond_values(os.path.join(out, "nu0.bonds"), atoms, values, overwrite=replace)
+se.write_vtp(os.path.join(out, "nu0.vtp"), atoms, values, node_fields=fields, overwrite=replace)
+print("wrote", ", ".join(FILES), "in", out)
