@@ -6,7 +6,8 @@ and an MSMCalculator carrying the file's spring table, with the dispersion ``D``
 the file (``Network.save(..., D=...)``, or written by ``write_msm_network``) and D = 0
 (plain springs) when the file has none; ``atoms.info["msm_D"]`` says which.
 ``write_msm_network(path, atoms)`` writes Atoms that carry an MSMCalculator back as a
-network file (reference positions = the atoms' positions).  ASE finds both through the
+network file (reference positions = the atoms' positions; the calculator's spring table,
+stiffness included; ``info["msm_cutoff"]``, which ``Network.atoms`` / ``make_atoms`` set).  ASE finds both through the
 plugin in ``ase_msm.plugin``.
 """
 import numpy as np
@@ -36,7 +37,8 @@ def write_msm_network(filename: str, atoms: Atoms) -> None:
     if not isinstance(atoms.calc, MSMCalculator):
         raise ValueError("writing a network file needs atoms whose calc is an MSMCalculator (the springs)")
     if "msm_cutoff" not in atoms.info:
-        raise ValueError("writing a network file needs atoms.info['msm_cutoff'] (the spring cutoff)")
+        raise ValueError("writing a network file needs atoms.info['msm_cutoff'] (the spring cutoff; "
+                         "Network.atoms and Network.make_atoms set it)")
     inner = atoms.get_array("inner").astype(bool) if "inner" in atoms.arrays else None
     network = Network(atoms.positions, atoms.calc.springs, atoms.cell.lengths(), atoms.info["msm_cutoff"], inner)
     network.save(filename, overwrite=True, D=atoms.calc.D)

@@ -50,11 +50,13 @@ class Network:
 
     def make_atoms(self, constrained: bool = True) -> Atoms:
         """A new ase.Atoms of the nodes ("X", mass 1 amu), cell = box, non-periodic, with the
-        per-node array ``inner``.  ``constrained``: the non-inner nodes carry FixAtoms (as
+        per-node array ``inner`` and ``info["msm_cutoff"]`` (so that, once it carries an
+        MSMCalculator, ``ase.io.write("net.npz", atoms)`` writes it as a network file).  ``constrained``: the non-inner nodes carry FixAtoms (as
         ``network.atoms``); False gives a copy without constraints, for tools that refuse or
         ignore them (matscipy's ``fit_elastic_constants``, ``numerical_hessian``)."""
         atoms = Atoms(symbols=["X"] * len(self), positions=self.positions, cell=np.diag(self.box), pbc=False)
         atoms.set_array("inner", self.inner.astype(np.int8))
+        atoms.info["msm_cutoff"] = self.cutoff
         if constrained:
             atoms.set_constraint(FixAtoms(mask=~self.inner))
         return atoms
@@ -99,11 +101,17 @@ class Network:
             return self.springs.with_stiffness(material, rule, self.volume)
         raise ValueError(f"density={density!r}; choose 'bulk' or 'body'")
 
-    def save(self, path, overwrite: bool = False, D: float | None = None) -> None:
+    def save(self, path, overwrite: bool = False, D: float | None = None,
+             springs: SpringTable | None = None) -> None:
         """Write the network to ``path`` (.npz, no pickle), atomically.  ``D``: a dispersion
-        to store with it, which ``ase.io.read`` gives the attached calculator."""
+        to store with it, which ``ase.io.read`` gives the attached calculator.  ``springs``:
+        the table to store instead of ``self.springs`` (e.g. from ``with_stiffness`` or
+        tuning; same number of nodes); ``Network.load`` then gives it as ``.springs``."""
+        springs = self.springs if springs is None else springs
+        if not isinstance(springs, SpringTable) or springs.n_nodes != len(self):
+            raise ValueError(f"springs must be a SpringTable for the network's {len(self)} nodes, got {springs!r}")
         data = dict(format=np.array(FORMAT), positions=self.positions, box=self.box,
-                    cutoff=np.array(self.cutoff), inner=self.inner, **self.springs.save_arrays())
+                    cutoff=np.array(self.cutoff), inner=self.inner, **springs.save_arrays())
         if D is not None:
             data["D"] = np.array(check_open("D", D, D_RANGE))
         write_atomically(path, lambda handle: np.savez(handle, **data), overwrite=overwrite, binary=True)

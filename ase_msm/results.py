@@ -9,6 +9,12 @@ Write a state (any ase.db backend; a path ending in .db is SQLite)::
 
 and list runs with ASE's own tool: ``ase db results.db variant=kL-tune``.
 
+Variant names with a space ("k const", "kL const") need no quotes inside the query:
+``read_row(db, "variant=k const,seed=1")`` or ``read_row(db, variant="k const", seed=1)``;
+on the command line, quote the whole query for the shell: ``ase db results.db 'variant=k
+const'``.  (Quotes inside the query, ``variant="k const"``, become part of the value and
+match nothing.)
+
 A row holds
   * the atoms (positions, cell, constraints) with the energy, forces (without constraints)
     and stress that the MSMCalculator gives at that state, as a SinglePointCalculator;
@@ -118,8 +124,8 @@ def read_row(db, selection=None, **query) -> tuple[Network, SpringTable, Atoms]:
     db = _database(db)
     rows = list(db.select(selection, limit=2, **query))
     if len(rows) != 1:
-        raise ValueError(f"selection {selection!r} {query or ''} matches {'no' if not rows else 'more than one'} "
-                         f"row of {db.filename}")
+        asked = " ".join([f"selection {selection!r}"] + [f"{key}={value!r}" for key, value in query.items()])
+        raise ValueError(f"{asked} matches {'no' if not rows else 'more than one'} row of {db.filename}")
     row = rows[0]
     data = row.data
     if "pairs" not in data or "reference_positions" not in data:

@@ -60,10 +60,27 @@ def test_D_only_row_and_selection(tmp_path, state):
     _, _, atoms_b = results.read_row(db, "variant=b")
     assert atoms_b.calc.material is None and atoms_b.calc.D == -0.2 and atoms_b.calc.volume == 50.0
     assert np.array_equal(atoms_b.get_stress(), atoms.get_stress())
-    with pytest.raises(ValueError, match="more than one row"):
+    with pytest.raises(ValueError, match=r"^selection 'D<1' matches more than one row of "):
         results.read_row(db, "D<1")
-    with pytest.raises(ValueError, match="no row"):
+    with pytest.raises(ValueError, match=r"^selection None variant='c' matches no row of "):
         results.read_row(db, variant="c")
+    with pytest.raises(ValueError, match=r"^selection 'variant=c,seed=1' matches no row of ") as error:
+        results.read_row(db, "variant=c,seed=1")
+    assert "  " not in str(error.value)
+
+
+def test_variant_names_with_a_space_select_as_documented(tmp_path, state):
+    network, springs, material, atoms = state
+    db = tmp_path / "r.db"
+    for variant in ("k const", "kL const"):
+        results.write_row(db, network, springs, atoms, material=material, variant=variant, seed=1)
+    for selection, query in (("variant=k const,seed=1", {}), (None, dict(variant="k const", seed=1))):
+        _, _, found = results.read_row(db, selection, **query)
+        assert np.array_equal(found.positions, atoms.positions)
+    assert [row.variant for row in connect(db).select("variant=k const")] == ["k const"]
+    listing = subprocess.run([sys.executable, "-m", "ase", "db", str(db), "variant=k const", "-c", "id,variant"],
+                             capture_output=True, text=True, check=True).stdout
+    assert "k const" in listing and "kL const" not in listing and "Rows: 1" in listing
 
 
 def test_interrupted_run_keeps_finished_rows(tmp_path, state):
