@@ -1,12 +1,14 @@
 """MSMCalculator: the two-pass dispersive spring model as an ASE calculator.
 
-Forces come from ``forces.compiled_kernel`` (Section 3).  They are conservative only
+Forces come from ``forces.KernelPass`` (Section 3).  They are conservative only
 for D = 0 or where k L0^2 is the same for all springs of each node; otherwise the
 reported energy is a diagnostic, not a potential (see ``ase_msm.forces``), and an
 optimizer that line-searches on it can stall.  Use FIRE, LBFGS (no line search, with
 ``alpha=curvature_scale(atoms)``), ODE12r or ``ase_msm.solve.MSMNewton``; BFGS converges
 too but costs a dense 3N x 3N eigendecomposition per step (see docs/ase.md).
 """
+import math
+
 import numpy as np
 from ase.calculators.calculator import Calculator, PropertyNotImplementedError, all_changes
 
@@ -63,6 +65,7 @@ class MSMCalculator(Calculator):
     discard_results_on_any_change = True
     nolabel = True
     _pass = None  # the last KernelPass, valid for self.atoms
+    threaded = False  # True: forces on numba's threads (benchmarks/peers.py --threads; docs/performance.md)
 
     def __init__(self, springs: "SpringTable | dict", material: "Material | dict | None" = None,
                  D: float | None = None, volume: float | None = None, min_length_ratio: float = 1e-6,
@@ -156,8 +159,9 @@ class MSMCalculator(Calculator):
     def _volume(self, atoms):
         if self.volume is not None:
             return float(self.volume)
-        volume = abs(float(np.linalg.det(atoms.cell.array)))
-        if not (np.isfinite(volume) and volume > 0):
+        (ax, ay, az), (bx, by, bz), (cx, cy, cz) = atoms.cell.array.tolist()
+        volume = abs(ax * (by * cz - bz * cy) - ay * (bx * cz - bz * cx) + az * (bx * cy - by * cx))  # det
+        if not (math.isfinite(volume) and volume > 0):
             raise ValueError("stress needs a volume: the atoms' cell is degenerate; set the cell or pass volume=")
         return volume
 
@@ -188,6 +192,7 @@ class MSMCalculator(Calculator):
         last = self._pass
         if (system_changes or last is None or last.arrays is not self.arrays or last.collapse != self.min_length_ratio
                 or (node_virials and last.node_virials is None)):
+            last = None  # the old pass goes before the new one is allocated: its memory is reused
             last = self._evaluate(node_virials)
         self.results.update(energy=last.energy, free_energy=last.energy, forces=last.forces)
         volume = self._volume(self.atoms) if "stress" in properties or node_virials else self._volume_or_none()
@@ -206,7 +211,7 @@ class MSMCalculator(Calculator):
         self._pass = None  # no stale pass survives an error below
         if len(self.atoms) != self.springs.n_nodes:
             raise ValueError(f"atoms has {len(self.atoms)} nodes but the spring table is for {self.springs.n_nodes}")
-        last = KernelPass(self.atoms.positions, self.arrays, self.min_length_ratio, node_virials)
+        last = KernelPass(self.atoms.positions, self.arrays, self.min_length_ratio, node_virials, self.threaded)
         last.check_finite()
         if last.n_collapsed:
             L_p = last.L_p

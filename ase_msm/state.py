@@ -12,9 +12,10 @@ from ase.calculators.calculator import all_changes, equal
 from numba import types
 
 _F1 = types.Array(types.float64, 1, "C", readonly=True)
+_I1 = types.Array(types.int64, 1, "C", readonly=True)
 
 
-@numba.njit(types.boolean(_F1, _F1, types.float64), cache=True)
+@numba.njit([types.boolean(_F1, _F1, types.float64), types.boolean(_I1, _I1, types.float64)], cache=True)
 def _differ(a, b, tol):
     """True when some |a_i - b_i| > tol (NaN differs from everything, inf equals itself)."""
     for i in range(a.size):
@@ -26,24 +27,29 @@ def _differ(a, b, tol):
 def _same(a, b, tol):
     if a.shape != b.shape:
         return False
-    if a.dtype == np.float64 and b.dtype == np.float64 and a.flags.c_contiguous and b.flags.c_contiguous:
-        return not _differ(a.reshape(-1), b.reshape(-1), tol)
-    if a.dtype.kind in "biu" and b.dtype.kind in "biu":  # integers: within tol < 1 means equal
-        return np.array_equal(a, b)
+    if a.dtype == b.dtype and a.dtype.char in "dl" and a.flags.c_contiguous and b.flags.c_contiguous:
+        return not _differ(a.reshape(-1), b.reshape(-1), tol)  # float64 or int64
     return equal(a, b, atol=tol)
+
+
+_ARRAYS = tuple(sorted(set(all_changes) - {"cell", "pbc"}))  # the per-atom arrays ASE compares
 
 
 def system_changes(old, atoms, tol=1e-15, excluded=()):
     """The names in ``all_changes`` that differ between ``old`` (None: all) and ``atoms``."""
     if old is None:
         return list(all_changes)
-    check = set(all_changes) - set(excluded)
-    changes = [name for name in ("cell", "pbc") if name in check and not equal(
-        getattr(old, name), getattr(atoms, name), atol=tol)]
-    check -= {"cell", "pbc"}
-    changes += sorted(check & (set(old.arrays) ^ set(atoms.arrays)))
-    changes += [name for name in sorted(check & set(old.arrays) & set(atoms.arrays))
-                if not _same(old.arrays[name], atoms.arrays[name], tol)]
+    changes = []
+    if "cell" not in excluded and not _same(old.cell.array, atoms.cell.array, tol):
+        changes.append("cell")
+    if "pbc" not in excluded and old.pbc.tolist() != atoms.pbc.tolist():
+        changes.append("pbc")
+    old_arrays, new_arrays = old.arrays, atoms.arrays
+    for name in _ARRAYS:
+        if name in excluded or (name not in old_arrays and name not in new_arrays):
+            continue
+        if name not in old_arrays or name not in new_arrays or not _same(old_arrays[name], new_arrays[name], tol):
+            changes.append(name)
     return changes
 
 
