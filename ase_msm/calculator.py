@@ -1,26 +1,31 @@
 """MSMCalculator: the two-pass dispersive spring model as an ASE calculator.
 
-Forces come from ``forces.compiled_kernel`` (Section 3).  They are conservative only
+Forces come from ``forces.KernelPass`` (Section 3).  They are conservative only
 for D = 0 or where k L0^2 is the same for all springs of each node; otherwise the
 reported energy is a diagnostic, not a potential (see ``ase_msm.forces``), and an
 optimizer that line-searches on it can stall.  Use FIRE, LBFGS (no line search, with
 ``alpha=curvature_scale(atoms)``), ODE12r or ``ase_msm.solve.MSMNewton``; BFGS converges
 too but costs a dense 3N x 3N eigendecomposition per step (see docs/ase.md).
 """
+import math
+
 import numpy as np
-from ase.calculators.calculator import (Calculator, PropertyNotImplementedError, all_changes, external_calculators,
-                                        register_calculator_class)
+from ase.calculators.calculator import Calculator, PropertyNotImplementedError, all_changes
 
 from .checks import check_open, check_positive
 from .forces import KernelPass, SpringArrays, spring_virials
 from .jacobian import Linearisation
 from .material import D_RANGE, Material
+from .plugin import register_calculator
 from .springs import SpringTable
 from .state import snapshot, system_changes
 
 
 class SpringCollapseError(ValueError):
     """A spring shrank below the allowed fraction of its rest length."""
+
+
+PARAMETERS = ("springs", "material", "D", "volume", "min_length_ratio")
 
 
 class MSMCalculator(Calculator):
@@ -31,12 +36,22 @@ class MSMCalculator(Calculator):
     from ``material`` (a Material, or its ``todict()``) or ``D`` directly (exactly one of
     the two); ``volume`` for the stress (None: the cell volume); ``min_length_ratio``: a
     spring shorter than this fraction of its rest length raises SpringCollapseError.
+    Any other keyword raises TypeError (ASE's own ``label``, ``directory``, ``atoms`` and
+    ``restart`` are passed on to ase's Calculator).
+
+    **Only the material's D is used.**  The stiffness lives in the spring table
+    (``Network.with_stiffness(material)``, Eq. 15), so ``calc.set(material=Material(K=200,
+    nu=0.1))`` after K = 100 changes D (from nu) but not the springs' k: the forces are those
+    of K = 100.  For another modulus, set a new table: ``calc.springs =
+    net.with_stiffness(new_material)``.  ``repr(calc)`` says so and shows the table's k.
 
     ``calc.set(name=value)`` or assigning ``calc.springs``, ``calc.material``, ``calc.D``,
     ``calc.volume`` or ``calc.min_length_ratio`` validates the value, drops the results
     and takes effect at the next call; setting ``material`` clears ``D`` and vice versa,
-    and ``calc.D`` follows the material.  ``todict()`` is what
-    ``MSMCalculator(**calc.todict())`` needs to rebuild the same calculator.
+    and ``calc.D`` follows the material.  ``todict()`` is small (material or D, volume,
+    min_length_ratio; no springs), as ASE writes it into every trajectory frame and ase.db
+    row; ``todict(springs=True)`` adds the table, and ``MSMCalculator(**calc.todict(springs=True))``
+    rebuilds the same calculator.
 
     Properties: energy (= free_energy), forces, stress (virial over the volume, ASE
     sign: tension positive, Voigt xx yy zz yz xz xy) and stresses (each spring's
@@ -50,6 +65,7 @@ class MSMCalculator(Calculator):
     discard_results_on_any_change = True
     nolabel = True
     _pass = None  # the last KernelPass, valid for self.atoms
+    threaded = False  # True: forces on numba's threads (benchmarks/peers.py --threads; docs/performance.md)
 
     def __init__(self, springs: "SpringTable | dict", material: "Material | dict | None" = None,
                  D: float | None = None, volume: float | None = None, min_length_ratio: float = 1e-6,
@@ -65,6 +81,10 @@ class MSMCalculator(Calculator):
 
     def set(self, **kwargs):
         """Set parameters (validated); any change drops the results.  Returns the changed ones."""
+        unknown = sorted(set(kwargs) - set(PARAMETERS))
+        if unknown:
+            raise TypeError(f"MSMCalculator has no parameter {', '.join(map(repr, unknown))}; "
+                            f"the parameters are {', '.join(PARAMETERS)}")
         if "springs" in kwargs:
             kwargs["springs"] = _spring_table(kwargs["springs"])
         if kwargs.get("material") is not None:
@@ -91,11 +111,23 @@ class MSMCalculator(Calculator):
             self._pass = None
         return changed
 
+    def todict(self, skip_default: bool = True, springs: bool = False) -> dict:
+        """The parameters as plain values (ASE's ``todict``), without the spring table unless
+        ``springs=True``: ASE's Trajectory writes ``todict()`` into every frame and ase.db into
+        every row, and the table of the paper cube is ~3 MB.  ``MSMCalculator(**calc.todict(
+        springs=True))`` rebuilds the calculator (bit-identical forces)."""
+        dct = super().todict(skip_default)
+        if not springs:
+            del dct["springs"]
+        return dct
+
     def __repr__(self) -> str:
-        material = "" if self.material is None else f", material={self.material!r}"
+        k_p = self.springs.stiffness_p
+        stiffness = f", k {k_p.min():.4g}..{k_p.max():.4g} eV/Å^2" if len(k_p) else ""
+        source = "" if self.material is None else f" (only this D is used, of material={self.material!r})"
         volume = "cell" if self.volume is None else f"{self.volume:.6g}"
-        return (f"MSMCalculator({len(self.springs)} springs, {self.springs.n_nodes} nodes, "
-                f"D={self.D:.6g}{material}, volume={volume})")
+        return (f"MSMCalculator({len(self.springs)} springs{stiffness}, {self.springs.n_nodes} nodes, "
+                f"D={self.D:.6g}{source}, volume={volume})")
 
     springs = property(lambda self: self.parameters["springs"], lambda self, value: self.set(springs=value),
                        doc="The SpringTable (assigning one resets the results).")
@@ -127,8 +159,9 @@ class MSMCalculator(Calculator):
     def _volume(self, atoms):
         if self.volume is not None:
             return float(self.volume)
-        volume = abs(float(np.linalg.det(atoms.cell.array)))
-        if not (np.isfinite(volume) and volume > 0):
+        (ax, ay, az), (bx, by, bz), (cx, cy, cz) = atoms.cell.array.tolist()
+        volume = abs(ax * (by * cz - bz * cy) - ay * (bx * cz - bz * cx) + az * (bx * cy - by * cx))  # det
+        if not (math.isfinite(volume) and volume > 0):
             raise ValueError("stress needs a volume: the atoms' cell is degenerate; set the cell or pass volume=")
         return volume
 
@@ -159,6 +192,7 @@ class MSMCalculator(Calculator):
         last = self._pass
         if (system_changes or last is None or last.arrays is not self.arrays or last.collapse != self.min_length_ratio
                 or (node_virials and last.node_virials is None)):
+            last = None  # the old pass goes before the new one is allocated: its memory is reused
             last = self._evaluate(node_virials)
         self.results.update(energy=last.energy, free_energy=last.energy, forces=last.forces)
         volume = self._volume(self.atoms) if "stress" in properties or node_virials else self._volume_or_none()
@@ -177,7 +211,7 @@ class MSMCalculator(Calculator):
         self._pass = None  # no stale pass survives an error below
         if len(self.atoms) != self.springs.n_nodes:
             raise ValueError(f"atoms has {len(self.atoms)} nodes but the spring table is for {self.springs.n_nodes}")
-        last = KernelPass(self.atoms.positions, self.arrays, self.min_length_ratio, node_virials)
+        last = KernelPass(self.atoms.positions, self.arrays, self.min_length_ratio, node_virials, self.threaded)
         last.check_finite()
         if last.n_collapsed:
             L_p = last.L_p
@@ -214,8 +248,7 @@ class MSMCalculator(Calculator):
         H = Linearisation(self._pass.positions, self.arrays, S_p, L_p).hessian()
         return H if format == "sparse" else H.toarray()
 
-if "msm" not in external_calculators:  # ase.calculators.calculator.get_calculator_class("msm")
-    register_calculator_class("msm", MSMCalculator)
+register_calculator(MSMCalculator)  # get_calculator_class("msm") is this class from now on
 
 
 def _spring_table(value):

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from matscipy.numerical import numerical_forces, numerical_hessian, numerical_stress
 
-from ase_msm import Material, MSMCalculator, SpringCollapseError
+from ase_msm import Material, MSMCalculator, SpringCollapseError, SpringTable, kernel
 from ase_msm.forces import KernelPass, SpringArrays, compiled_kernel, energy, reference_kernel, spring_virials
 from ase_msm.scenes import expand, uniform_expansion_theory
 
@@ -52,10 +52,48 @@ def test_compiled_matches_reference(paper_cube, D):
         out = KernelPass(x, arrays, 0.5, node_virials)
         assert out.energy == pytest.approx(energy(arrays, ref[2], ref[3]), rel=1e-12)
         assert np.abs(out.virial - virial_6).max() <= 1e-12 * np.abs(virial_6).max()
+    rng = np.random.default_rng(1)  # the same springs shuffled, some flipped: the same forces and virial
+    order = rng.permutation(len(springs))
+    pairs = springs.pairs_p2[order]
+    flip = rng.random(len(pairs)) < 0.5
+    pairs[flip] = pairs[flip, ::-1]
+    shuffled = SpringArrays(SpringTable(pairs, springs.stiffness_p[order], springs.rest_length_p[order],
+                                        springs.n_nodes), D)
+    other = KernelPass(x, shuffled, 0.5)
+    assert np.abs(other.virial - virial_6).max() <= 1e-12 * np.abs(virial_6).max()
+    assert np.abs(other.forces - out.forces).max() <= 1e-12 * np.abs(out.forces).max()
     half_p6 = 0.5 * virial_p6
     node_n6 = np.stack([np.bincount(arrays.a_p, half_p6[:, c], arrays.n_nodes)
                         + np.bincount(arrays.b_p, half_p6[:, c], arrays.n_nodes) for c in range(6)], axis=1)
     assert np.abs(out.node_virials - node_n6).max() <= 1e-12 * np.abs(node_n6).max()
+
+
+def test_each_kernel_is_compiled_once(small_random):
+    """Read-only spring arrays with writable or read-only positions: one signature each."""
+    x = small_random.positions * 1.01
+    frozen = x.copy()
+    frozen.setflags(write=False)
+    for D in (0.0, 0.3):
+        arrays = SpringArrays(small_random.springs, D)
+        assert not arrays.k_p.flags.writeable and not arrays.replace(stiffness=arrays.k_p).k_p.flags.writeable
+        for node_virials in (False, True):
+            forces = [KernelPass(y, arrays, 0.0, node_virials).forces for y in (x, frozen)]
+            assert np.array_equal(*forces)
+            assert len(kernel.two_pass(D != 0.0, node_virials).signatures) == 1
+
+
+@pytest.mark.slow  # compiles the parallel kernel (about a minute); the serial one is checked above
+@pytest.mark.parametrize("D", [0.0, 0.3])
+def test_threaded_matches_serial(paper_cube, D):
+    arrays = SpringArrays(paper_cube.with_stiffness(Material(K=100.0, nu=0.25), "kL"), D)
+    x = jiggle(paper_cube.positions * 1.01, 0.02)
+    serial, threaded = KernelPass(x, arrays, 0.5), KernelPass(x, arrays, 0.5, threaded=True)
+    for name in ("forces", "S_p", "L_p", "J_n", "virial"):
+        a, b = getattr(threaded, name), getattr(serial, name)
+        assert np.abs(a - b).max() <= 1e-12 * max(np.abs(b).max(), 1e-300), name
+    assert threaded.energy == pytest.approx(serial.energy, rel=1e-12)
+    x[7, 1] = np.nan
+    assert KernelPass(x, arrays, 0.5, threaded=True).n_bad
 
 
 def test_d0_forces_are_energy_gradient(small_random):
