@@ -34,7 +34,7 @@ def _young(args):
 
 
 def _subcommand(sub, name, help, run, outputs=()):
-    parser = sub.add_parser(name, help=help, description=help, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser = sub.add_parser(name, help=help, description=help.replace("%%", "%"), formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     add_common_options(parser, outputs=bool(outputs))
     parser.add_argument("--db", type=database, default=None, metavar="FILE",
                         help="append one ase.db row per finished state (SQLite for .db; see ase_msm.results)")

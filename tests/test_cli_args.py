@@ -55,6 +55,7 @@ def test_every_option_has_help_with_its_default():
             if action.option_strings and action.dest != "help":
                 assert action.help, (name, action.dest)
         assert "(default: " in text, name
+        assert "%%" not in text, name  # the description is printed as written, not %-formatted
     assert "(default: 1e-06)" in parser._subparsers._group_actions[0].choices["demo"].format_help()
     writes = {"demo": "--overwrite", "variants": "--overwrite", "young": "--overwrite"}
     for name, option in writes.items():
