@@ -1,10 +1,9 @@
 """The files a scene writes: never over an existing file unasked, always atomically
 (``ase_msm.files``); the viewers' fields and plots come from ``ase_msm.springview``."""
 import numpy as np
-from ase.calculators.singlepoint import SinglePointCalculator
 
 from .. import springview
-from ..files import check_fresh, write_atomically
+from ..files import check_fresh, write_frames
 
 SUFFIXES = {"trajectory": (".traj",), "hardy_nodes": ("_nodes.xyz",),
             "spring_forces": ("_springs.png", "_springs.xyz")}
@@ -26,28 +25,11 @@ def paths(scene, overwrite=False):
     return out
 
 
-def frame(atoms, with_stress):
-    """A copy of ``atoms`` carrying its energy, forces (and stress) in a SinglePointCalculator."""
-    results = dict(energy=atoms.get_potential_energy(), forces=atoms.calc.get_forces(atoms).copy())
-    if with_stress:
-        results["stress"] = atoms.get_stress()
-    copy = atoms.copy()
-    copy.calc = SinglePointCalculator(copy, **results)
-    return copy
-
-
 def write_trajectory(path, *frames, overwrite=False):
-    """The distinct frames (a frame equal to the one before is dropped) to an ASE trajectory."""
-    from ase.io import Trajectory
-
+    """The distinct frames (``springview.result_frame``; a frame equal to the one before is
+    dropped) to an ASE trajectory, atomically."""
     kept = [f for i, f in enumerate(frames) if i == 0 or not np.array_equal(f.positions, frames[i - 1].positions)]
-
-    def write(handle):
-        with Trajectory(handle, "w") as traj:
-            for f in kept:
-                traj.write(f)
-
-    write_atomically(path, write, overwrite=overwrite, binary=True)
+    write_frames(path, kept, "traj", overwrite)
     return dict(file=path, frames=len(kept), properties=sorted(kept[0].calc.results))
 
 

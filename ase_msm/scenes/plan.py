@@ -1,7 +1,6 @@
 """Outputs -> the effects (computations) they need, in run order, with a cost estimate."""
 import numpy as np
 
-STRESS_OUTPUTS = ("bulk_stress", "hardy_line", "hardy_nodes")
 SCALED = {"bulk_stress": "bulk_stress scaled", "hardy_line": "line stress scaled",
           "strain_line": "line strain scaled"}
 RELAXED = {"bulk_stress": "bulk_stress", "hardy_line": "line stress", "strain_line": "line strain",

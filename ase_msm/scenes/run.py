@@ -14,7 +14,7 @@ from collections import Counter
 import numpy as np
 from ase.optimize import FIRE, LBFGS
 
-from .. import measures
+from .. import measures, springview
 from ..calculator import MSMCalculator
 from ..hardy import HardyProbes, default_radius, node_probes
 from ..loads import expand, uniaxial_atoms
@@ -23,7 +23,6 @@ from ..solve import MSMNewton, curvature_scale
 from ..threads import one_blas_thread
 from ..tuning import ikl_tune, kl_tune
 from . import files as scene_files
-from .plan import STRESS_OUTPUTS
 from .spec import TUNING_OPTIONS, SceneError, material_of
 
 COUNTS = Counter()  # process-wide: networks, tables, tunings, relaxations and bond matrices built
@@ -183,7 +182,7 @@ def _mechanics(run, scene, network, springs, material, paths, overwrite, net_key
         scaled["sigma"] = run.effect("line stress scaled", lambda: probes.stress(atoms)[:, c])
     if "strain_line" in outputs:
         scaled["eps"] = run.effect("line strain scaled", lambda: probes.strain(atoms.positions)[:, c])
-    scaled_frame = scene_files.frame(atoms, bool(outputs & set(STRESS_OUTPUTS))) if "trajectory" in outputs else None
+    scaled_frame = springview.result_frame(atoms) if "trajectory" in outputs else None
     scaled_positions = atoms.positions.copy()
     relax_key = _key(table_key, scene.load, scene.solver)
     result = run.effect("relax", lambda: (relax(atoms, scene.solver), atoms.positions.copy()), key=relax_key,
@@ -221,8 +220,7 @@ def _mechanics(run, scene, network, springs, material, paths, overwrite, net_key
             atoms, scene.files.slab, paths["spring_forces"], overwrite))
     if "trajectory" in outputs:
         metrics["trajectory"] = run.effect("trajectory", lambda: scene_files.write_trajectory(
-            paths["trajectory"], scaled_frame, scene_files.frame(atoms, "stress" in scaled_frame.calc.results),
-            overwrite=overwrite))
+            paths["trajectory"], scaled_frame, springview.result_frame(atoms), overwrite=overwrite))
     run.report["files"] = dict(paths)
     return atoms
 
