@@ -3,6 +3,10 @@
 The names below are imported on first use (PEP 562), so ``import ase_msm`` and the ASE
 plugin hook (``ase_msm.plugin``, loaded whenever ASE reads or writes a file) stay cheap.
 ``import ase_msm`` registers the calculator name: ``get_calculator_class("msm")`` works.
+
+Array names carry their shape as a suffix (matscipy's convention): ``_n`` per node, ``_p``
+per spring, ``_m`` per probe, ``_f`` per free node; trailing digits are the component
+axes, e.g. ``positions_n3``, ``pairs_p2``, ``virial_p6`` (Voigt), ``blocks_f33``.
 """
 import importlib
 from typing import TYPE_CHECKING
