@@ -11,9 +11,8 @@ ase.db; or a server URL).  ``add_common_options(parser, outputs=True)`` adds ``-
 ``check_outputs(parser, args, *names)`` refuses, at parse time, an output that is a folder,
 whose folder is missing, whose extension ase_msm does not write for that option
 (``--output``: .traj; ``--plot``: what matplotlib saves) or that exists (without
-``--overwrite``); ``atomic_output(path)`` (from ``ase_msm.files``) yields a temporary name
-in the same folder and renames it to ``path`` only when the block succeeds, so a failed or
-interrupted run leaves no partial file.  ``quiet(args)`` is a
+``--overwrite``); the scenes then write every file atomically (``ase_msm.files``), so a
+failed or interrupted run leaves no partial file.  ``quiet(args)`` is a
 context manager that silences standard output with ``--quiet``.
 """
 import argparse
@@ -22,7 +21,6 @@ import io
 import math
 import os
 
-from .files import atomic_output  # noqa: F401  (the CLI's atomic writes; lives with the other in files.py)
 from .material import D_RANGE, NU_RANGE
 
 

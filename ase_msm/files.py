@@ -1,16 +1,12 @@
 """Writing output files atomically, never overwriting one unasked.
 
-Two forms share the checks and the temporary name (a hidden ``.<stem>.<random>.part<ext>``
-beside the target, so writers that pick the format from the extension still can):
-``write_atomically(path, write)`` hands ``write`` an open handle; ``atomic_output(path)``
-is a context manager yielding a temporary *path*, for writers that open the file
-themselves (ASE's Trajectory, matplotlib's savefig).  Either way the target appears only
-when the writing succeeded, and a failure or interrupt leaves neither it nor the temporary.
+``write_atomically(path, write)`` hands ``write`` an open handle on a hidden temporary
+``.<stem>.<random>.part<ext>`` beside the target; the target appears only when the writing
+succeeded, and a failure or interrupt leaves neither it nor the temporary.
 """
-import contextlib
 import os
 import tempfile
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable
 from typing import IO
 
 from ase import Atoms
@@ -46,14 +42,6 @@ def _temporary(path: str) -> tuple[int, str]:
     return tempfile.mkstemp(dir=folder, prefix=f".{stem}.", suffix=f".part{ext}")
 
 
-def _move_into_place(tmp: str, path: str, overwrite: bool) -> None:
-    if overwrite:
-        os.replace(tmp, path)
-    else:
-        os.link(tmp, path)  # fails if path appeared meanwhile: no silent overwrite
-        os.unlink(tmp)
-
-
 def write_atomically(path: PathLike, write: Callable[[IO], object], overwrite: bool = False,
                      binary: bool = False) -> str:
     """Call ``write(handle)`` on a temporary file next to ``path``, then move it into place.
@@ -67,33 +55,16 @@ def write_atomically(path: PathLike, write: Callable[[IO], object], overwrite: b
         with os.fdopen(fd, "wb" if binary else "w") as handle:
             write(handle)
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file the usual mode
-        _move_into_place(tmp, path, overwrite)
+        if overwrite:
+            os.replace(tmp, path)
+        else:
+            os.link(tmp, path)  # fails if path appeared meanwhile: no silent overwrite
+            os.unlink(tmp)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
     return path
-
-
-@contextlib.contextmanager
-def atomic_output(path: PathLike | None, overwrite: bool = True) -> Iterator[str | None]:
-    """Yield a temporary path beside ``path`` (same extension, not yet existing); rename it
-    to ``path`` when the block succeeds, delete it on any error or interrupt.  ``path`` None
-    or '': yields None.  A folder, a missing folder, or (``overwrite=False``) an existing
-    file raise before the block runs; the CLI checks these at parse time (``check_outputs``)."""
-    if not path:
-        yield None
-        return
-    path = check_target(path, overwrite)
-    fd, tmp = _temporary(path)
-    os.close(fd)
-    os.unlink(tmp)  # writers that refuse an existing file (ours do) get a fresh name
-    try:
-        yield tmp
-        _move_into_place(tmp, path, overwrite)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 FRAME_FORMATS = {".traj": ("traj", True), ".xyz": ("extxyz", False), ".extxyz": ("extxyz", False)}

@@ -8,7 +8,6 @@ from ase.io import read
 from ase.io.trajectory import TrajectoryWriter
 
 from ase_msm import cli, random_network, results
-from ase_msm.cli_args import atomic_output
 from ase_msm.scenes import paper
 
 
@@ -139,36 +138,11 @@ def test_the_extensions_offered_are_written(tmp_path):
         assert ext in plot_extensions()
         figure.savefig(tmp_path / f"f{ext}")
     plt.close(figure)
-    with atomic_output(tmp_path / f"c{TRAJECTORY_EXTENSIONS[0]}") as path:
-        from ase import Atoms
-        from ase.io import Trajectory
+    from ase import Atoms
 
-        with Trajectory(path, "w") as traj:
-            traj.write(Atoms("X"))
+    from ase_msm.files import write_frames
+    write_frames(tmp_path / f"c{TRAJECTORY_EXTENSIONS[0]}", [Atoms("X")])
     assert filetype(str(tmp_path / "c.traj")) == "traj"
-
-
-def test_atomic_output_refuses_a_folder_before_the_block(tmp_path):
-    ran = []
-    for target, error in ((tmp_path, IsADirectoryError), (tmp_path / "no" / "x.traj", FileNotFoundError)):
-        with pytest.raises(error, match="folder"):
-            with atomic_output(target):
-                ran.append(True)
-    assert ran == [] and os.listdir(tmp_path) == []
-
-
-def test_atomic_output_replaces_only_on_success(tmp_path):
-    target = tmp_path / "out.txt"
-    target.write_text("old")
-    with pytest.raises(ValueError):
-        with atomic_output(target) as tmp:
-            assert tmp.endswith(".txt") and os.path.dirname(tmp) == str(tmp_path)
-            open(tmp, "w").write("partial")
-            raise ValueError
-    assert target.read_text() == "old" and os.listdir(tmp_path) == ["out.txt"]
-    with atomic_output(target) as tmp:
-        open(tmp, "w").write("new")
-    assert target.read_text() == "new" and os.listdir(tmp_path) == ["out.txt"]
 
 
 def test_demo_quiet_writes_trajectory_and_database(capsys, tmp_path, monkeypatch):
