@@ -21,7 +21,7 @@ import io
 import math
 import os
 
-from .material import D_RANGE, NU_RANGE
+from .material import NU_RANGE
 
 
 def _number(text: str) -> float:
@@ -47,14 +47,6 @@ def poisson_ratio(text: str) -> float:
     value = _number(text)
     if not (NU_RANGE[0] < value < NU_RANGE[1]):
         raise argparse.ArgumentTypeError(f"nu={text} is outside the open interval {NU_RANGE}")
-    return value
-
-
-def dispersion(text: str) -> float:
-    """D in the open interval (-0.5, 1)."""
-    value = _number(text)
-    if not (D_RANGE[0] < value < D_RANGE[1]):
-        raise argparse.ArgumentTypeError(f"D={text} is outside the open interval {D_RANGE}")
     return value
 
 
