@@ -257,8 +257,15 @@ def test_spring_forces_sweep_writes_figure3_files(tmp_path, monkeypatch):
     assert len(mid) == metrics[0]["springs"]
     assert np.allclose(mid.arrays["total"], mid.arrays["direct"] + mid.arrays["dispersive"])
     assert metrics[0]["max_abs_dispersive"] > 0 and metrics[1]["max_abs_dispersive"] == 0.0  # D = -3/8, D = 0
-    with pytest.raises(FileExistsError, match="small_springs_sweep.png exists"):
+    with pytest.raises(FileExistsError, match="small_springs_sweep.png exists; pass --overwrite"):
         run_sweep(raw, scene_from_dict(raw))
+    os.remove("small_springs_sweep.png")
+    for name in ("small_0.0_springs.png", "small_0.0_springs.xyz"):
+        os.remove(name)  # only the last point's files exist: still refused before any work
+    relaxations = scene_run.COUNTS["relaxation"]
+    with pytest.raises(FileExistsError, match="small_0.25_springs.png exists"):
+        run_sweep(raw, scene_from_dict(raw))
+    assert scene_run.COUNTS["relaxation"] == relaxations and not os.path.exists("small_0.0_springs.png")
 
 
 def test_lattice_and_saved_networks(tmp_path):

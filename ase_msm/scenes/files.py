@@ -9,6 +9,14 @@ SUFFIXES = {"trajectory": (".traj",), "hardy_nodes": ("_nodes.xyz",),
             "spring_forces": ("_springs.png", "_springs.xyz")}
 
 
+def fresh(name, overwrite=False):
+    """``name``, or FileExistsError in the scene's words if it exists and ``overwrite`` is not set."""
+    try:
+        return check_fresh(name, overwrite)
+    except FileExistsError:
+        raise FileExistsError(f"{name} exists; pass --overwrite (overwrite=True) or change files.prefix") from None
+
+
 def paths(scene, overwrite=False):
     """{output: path or (paths)} for the scene's file outputs; refuses existing files unless ``overwrite``."""
     out = {}
@@ -16,11 +24,7 @@ def paths(scene, overwrite=False):
         if output in scene.outputs:
             names = [scene.files.prefix + suffix for suffix in suffixes]
             for name in names:
-                try:
-                    check_fresh(name, overwrite)
-                except FileExistsError:
-                    raise FileExistsError(f"{name} exists; pass --overwrite (overwrite=True) or change "
-                                          "files.prefix") from None
+                fresh(name, overwrite)
             out[output] = names[0] if len(names) == 1 else tuple(names)
     return out
 

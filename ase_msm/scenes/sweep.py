@@ -1,7 +1,7 @@
 """A sweep: the scene's grid of overrides, run point by point with shared effects."""
 from .. import springview
-from ..files import check_fresh
 from ..solve import ConvergenceError
+from . import files as scene_files
 from .run import run_scene
 from .spec import sweep_points
 
@@ -16,12 +16,14 @@ def run_sweep(raw, scene, source="<scene>", logfile=None, overwrite=False, cache
     points = sweep_points(raw, scene, source)
     together = scene.files.prefix + "_springs_sweep.png"
     if "spring_forces" in scene.outputs and len(points) > 1:
-        check_fresh(together, overwrite)  # before any work
-    results = []
+        scene_files.fresh(together, overwrite)
     for point, sub in points:
         if len(scene.sweep):
             sub.name = f"{scene.name}[" + ", ".join(f"{k}={v}" for k, v in point.items()) + "]"
             sub.files.prefix = scene.files.prefix + "".join(f"_{v}" for v in point.values()).replace(" ", "")
+        scene_files.paths(sub, overwrite)  # every point's files are checked before any work
+    results = []
+    for point, sub in points:
         try:
             report = run_scene(sub, logfile, cache, overwrite)
         except ConvergenceError as error:
