@@ -86,8 +86,14 @@ def main(argv=None) -> int:
     if args.command == "young" and not args.sweep:
         args.plot = ""  # only the sweep draws
     check_outputs(args.command_parser, args, *args.outputs)
-    with quiet(args):
-        return args.run(args)
+    try:
+        with quiet(args):
+            return args.run(args)
+    except (KeyboardInterrupt, SystemError) as error:  # files are written atomically: nothing partial is left
+        if isinstance(error, SystemError) and not isinstance(error.__context__, KeyboardInterrupt):
+            raise  # (numba reports a Ctrl-C inside compiled code as a SystemError over the KeyboardInterrupt)
+        print(f"ase-msm {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

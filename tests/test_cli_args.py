@@ -91,11 +91,15 @@ def test_failed_or_interrupted_run_leaves_no_file(capsys, tmp_path, monkeypatch)
             raise error
         return write
 
-    for error in (RuntimeError("disk full"), KeyboardInterrupt()):
-        monkeypatch.setattr(TrajectoryWriter, "write", breaks(error))
-        with pytest.raises(type(error)):
-            cli.main(["demo", "--quiet", "--output", "c.traj"])
-        assert os.listdir(tmp_path) == []  # neither c.traj nor the temporary file
+    monkeypatch.setattr(TrajectoryWriter, "write", breaks(RuntimeError("disk full")))
+    with pytest.raises(RuntimeError):
+        cli.main(["demo", "--quiet", "--output", "c.traj"])
+    assert os.listdir(tmp_path) == []  # neither c.traj nor the temporary file
+    monkeypatch.setattr(TrajectoryWriter, "write", breaks(KeyboardInterrupt()))
+    capsys.readouterr()
+    assert cli.main(["demo", "--quiet", "--output", "c.traj"]) == 130  # Ctrl-C: one line, exit 130
+    assert capsys.readouterr().err.strip() == "ase-msm demo: interrupted"
+    assert os.listdir(tmp_path) == []
 
 
 @pytest.mark.parametrize("argv", [
