@@ -216,6 +216,10 @@ def test_cli_run_json_set_outputs_and_plan(tmp_path, capsys, monkeypatch):
     with pytest.raises(SystemExit) as exit_:
         main(["run", str(path), "--json", "r.json"])
     assert exit_.value.code == 2 and "r.json exists" in capsys.readouterr().err
+    for argv, message in ((["--outputs", " , "], "names no output"), (["--plan", "--json", "p.json"], "--plan runs")):
+        with pytest.raises(SystemExit) as exit_:
+            main(["run", str(path), *argv])
+        assert exit_.value.code == 2 and message in capsys.readouterr().err and not os.path.exists("p.json")
 
 
 def test_variant_sweep_tunes_each_variant_once_and_shares_the_network():

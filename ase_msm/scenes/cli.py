@@ -54,6 +54,10 @@ def run_command(args):
     parser = args.command_parser
     names = args.output_names
     outputs = None if names is None else [o.strip() for o in names.split(",") if o.strip()]
+    if outputs == []:
+        parser.error(f"--outputs {names!r} names no output; give at least one, e.g. --outputs bulk_stress")
+    if args.plan and args.json:
+        parser.error("--plan runs nothing, so --json would have no report to write; drop one of them")
     try:
         raw, scene = load_scene(args.scene, args.set, outputs)
         if args.plan:
