@@ -166,7 +166,7 @@ def mark_fronts(rows):
 
 COLUMNS = [("variant", "{:>9}"), ("cutoff", "{:6.3f}"), ("radius", "{:4.1f}"), ("solver", "{:>6}"),
            ("fmax", "{:6.0e}"), ("nu", "{:5.2f}"), ("Dt_e22", "{:9.2e}"), ("Dr_s22", "{:8.4f}"),
-           ("Dt_s22", "{:7.4f}"), ("bulk_ratio", "{:7.4f}"), ("fmax_cube", "{:8.1e}"), ("E_ratio", "{:7.4f}"),
+           ("Dt_s22", "{:7.4f}"), ("Dt_s22_rel", "{:7.4f}"), ("bulk_ratio", "{:7.4f}"), ("fmax_cube", "{:8.1e}"), ("E_ratio", "{:7.4f}"),
            ("nu_err", "{:7.4f}"), ("fmax_block", "{:8.1e}"), ("t_cube", "{:6.2f}"), ("t_block", "{:7.2f}"),
            ("t_total", "{:7.2f}")]
 
