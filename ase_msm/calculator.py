@@ -190,8 +190,7 @@ class MSMCalculator(Calculator):
             self.atoms = snapshot(self.atoms, atoms, [] if self.ignored_changes else system_changes)
         node_virials = "stresses" in properties
         last = self._pass
-        if (system_changes or last is None or last.arrays is not self.arrays or last.collapse != self.min_length_ratio
-                or (node_virials and last.node_virials is None)):
+        if system_changes or last is None or (node_virials and last.node_virials is None):  # set() drops the pass
             last = None  # the old pass goes before the new one is allocated: its memory is reused
             last = self._evaluate(node_virials)
         self.results.update(energy=last.energy, free_energy=last.energy, forces=last.forces)

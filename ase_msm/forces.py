@@ -101,9 +101,8 @@ class KernelPass:
         self.forces, self.S_p, self.L_p, self.J_n = np.empty((n, 3)), np.empty(P), np.empty(P), np.empty(n)
         self.virial = np.empty(6)
         self.node_virials = np.empty((n, 6)) if node_virials else None
-        function = kernel.two_pass(arrays.D != 0.0, node_virials)
-        if threaded and not node_virials:
-            function = kernel.two_pass_threaded()
+        function = (kernel.two_pass_threaded() if threaded and not node_virials
+                    else kernel.two_pass(arrays.D != 0.0, node_virials))
         self.energy, gap, check = function(x_n3, *arrays.kernel_inputs, self.collapse, self.forces, self.S_p, self.L_p,
                                            self.J_n, self.virial, _NO_NODES if self.node_virials is None else self.node_virials)
         self.n_collapsed = self.n_bad = 0

@@ -113,13 +113,12 @@ class _Curvature:
     """The operator as a LinearOperator; records whether some direction had p.Ap <= 0 (CG)."""
 
     def __init__(self, op_args, size):
-        self.op_args, self.negative, self.calls = op_args, False, 0
+        self.op_args, self.negative = op_args, False
         self.out = np.empty((size, 3))
 
     def __call__(self, y):
         y_f3 = np.ascontiguousarray(y.reshape(-1, 3))
         _operator(y_f3, *self.op_args, self.out)
-        self.calls += 1
         out = self.out.ravel().copy()
         if np.any(y) and not np.dot(y, out) > 0.0:
             self.negative = True

@@ -22,6 +22,7 @@ import numpy as np
 from ase.parallel import world
 from ase.utils import IOContext
 
+from .checks import check_open
 from .forces import SpringArrays, compiled_kernel, spring_vectors, spring_virials
 from .hardy import bond_matrix, default_radius
 from .material import D_RANGE
@@ -420,10 +421,7 @@ def _dispersion(material, D):
         if not hasattr(material, "D"):
             raise ValueError(f"material={material!r} is not a Material")
         return float(material.D)
-    D = 0.0 if D is None else float(D)
-    if not D_RANGE[0] < D < D_RANGE[1]:
-        raise ValueError(f"D={D!r} is outside the open interval {D_RANGE}")
-    return D
+    return check_open("D", 0.0 if D is None else D, D_RANGE)
 
 
 def _run(name, springs, descent, k_start, options, score, error, logfile, callback, first=0,
