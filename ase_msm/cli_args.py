@@ -116,17 +116,16 @@ def output_extensions(name: str) -> tuple[str, ...]:
     return ()
 
 
-def check_outputs(parser: argparse.ArgumentParser, args: argparse.Namespace, *names: str,
-                  append: tuple = ("db",)) -> None:
+def check_outputs(parser: argparse.ArgumentParser, args: argparse.Namespace, *names: str) -> None:
     """argparse errors for the output options ``names`` (values '' or None: no file).
 
     Refused: a folder (``--output .``), a missing folder, an extension that ase_msm does
     not write for that option (``output_extensions``; the message lists the allowed ones),
-    and an existing file without ``--overwrite``.  Options in ``append`` (a database
-    collects rows) may name an existing file."""
+    and an existing file without ``--overwrite``.  ``--db`` may name an existing file (a
+    database collects rows) or a server URL (not a file: not checked here)."""
     for name in names:
         path = getattr(args, name)
-        if not path:
+        if not path or "://" in path:
             continue
         folder = os.path.dirname(os.path.abspath(path))
         option = "--" + name.replace("_", "-")
@@ -138,7 +137,7 @@ def check_outputs(parser: argparse.ArgumentParser, args: argparse.Namespace, *na
         if allowed and os.path.splitext(path)[1].lower() not in allowed:
             parser.error(f"{option} {path}: ase_msm cannot write that format here; "
                          f"use a name ending in {', '.join(allowed)}")
-        if os.path.exists(path) and name not in append and not getattr(args, "overwrite", False):
+        if os.path.exists(path) and name != "db" and not getattr(args, "overwrite", False):
             parser.error(f"{option} {path} exists; pass --overwrite or choose another name")
 
 

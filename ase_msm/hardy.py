@@ -171,9 +171,11 @@ class HardyProbes:
         self.volume = 4.0 / 3.0 * np.pi * self.radius**3
         self.bonds = bond_matrix(self.points_m3, self.reference_positions_n3, self.pairs_p2, self.radius)
         # the springs that touch a probe (B's nonzero columns): the only ones stress and strain read
-        self.touched_p = np.flatnonzero(np.diff(self.bonds.tocsc().indptr))
-        self._bonds_t = self.bonds[:, self.touched_p]
-        self._ends_t = SimpleNamespace(a_p=self.pairs_p2[self.touched_p, 0], b_p=self.pairs_p2[self.touched_p, 1])
+        self.touched_p = np.flatnonzero(np.bincount(self.bonds.indices, minlength=self.bonds.shape[1]))
+        all_touched = self.touched_p.size == self.bonds.shape[1]  # node probes: no second copy of B
+        self._bonds_t = self.bonds if all_touched else self.bonds[:, self.touched_p]
+        self._pairs_t2 = self.pairs_p2[self.touched_p]
+        self._ends_t = SimpleNamespace(a_p=self._pairs_t2[:, 0], b_p=self._pairs_t2[:, 1])
         self._d0_t3 = self.d0_p3[self.touched_p]
         self.normal_m33 = (self._bonds_t @ _outer9(self._d0_t3, self._d0_t3)).reshape(-1, 3, 3)
         self._check_normal()
@@ -198,7 +200,7 @@ class HardyProbes:
         x = finite_points(positions_n3)
         if x.shape != self.reference_positions_n3.shape:
             raise ValueError(f"positions have shape {x.shape}, the reference {self.reference_positions_n3.shape}")
-        return _outer9(spring_vectors(x, self.pairs_p2[self.touched_p]), self._d0_t3)
+        return _outer9(spring_vectors(x, self._pairs_t2), self._d0_t3)
 
     def _fit(self, moment_m9):
         # F A = G with A symmetric  <=>  A F^T = G^T

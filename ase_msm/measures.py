@@ -23,14 +23,19 @@ def balance_score(vector_n3, scale_n, inner_n):
     return float(np.mean(np.sqrt(np.einsum("ij,ij->i", v_u3, v_u3)) / scale_n[use]))
 
 
+def check_table(network, springs):
+    """ValueError unless the spring table is for the network's nodes."""
+    if springs.n_nodes != len(network):
+        raise ValueError(f"spring table is for {springs.n_nodes} nodes, the network has {len(network)}")
+
+
 def kl_score(network, springs) -> float:
     """S_kL of Eq. 20: the mean over inner nodes n of |sum_b k_b L_b| / sum_b k_b |L_b|.
 
     L_b is the vector from n to the other node of spring b at the network's positions;
     inner nodes without a stiff spring are left out.
     """
-    if springs.n_nodes != len(network):
-        raise ValueError(f"spring table is for {springs.n_nodes} nodes, the network has {len(network)}")
+    check_table(network, springs)
     a_p, b_p = springs.pairs_p2.T
     n = springs.n_nodes
     d_p3 = spring_vectors(network.positions, springs.pairs_p2)

@@ -26,7 +26,7 @@ from .checks import check_open
 from .forces import SpringArrays, compiled_kernel, spring_vectors, spring_virials
 from .hardy import bond_matrix, default_radius
 from .material import D_RANGE
-from .measures import balance_score, kl_score
+from .measures import balance_score, check_table, kl_score
 from .network import inner_mask
 
 EPS = 0.01           # the pre-strain (L - L0) / L0 of Section 5.2
@@ -409,11 +409,6 @@ def _is_number(value):
     return isinstance(value, (int, float, np.integer, np.floating)) and bool(np.isfinite(value))
 
 
-def _check_table(network, springs):
-    if springs.n_nodes != len(network):
-        raise ValueError(f"spring table is for {springs.n_nodes} nodes, the network has {len(network)}")
-
-
 def _dispersion(material, D):
     if material is not None and D is not None:
         raise ValueError("give material= or D=, not both")
@@ -501,7 +496,7 @@ def kl_tune(network, springs, material=None, *, D=None, eps=EPS, clamp=CLAMP, ta
     sees each new table; ``logfile``: ASE-style ('-' stdout, None silent, path or file).
     Returns (new SpringTable with the original rest lengths, TuningReport).
     """
-    _check_table(network, springs)
+    check_table(network, springs)
     options = Options(eps, clamp, target, min_change, max_iter, keep_modulus, method)
     prestrain, balance, keep_c, _, shift = _prestrain(network, springs, _dispersion(material, D), options)
     return _kl_stage("kL-tune", springs, prestrain, balance, springs.stiffness_p, options, keep_c, shift,
@@ -535,7 +530,7 @@ def ikl_tune(network, springs, material, *, eps=EPS, clamp=CLAMP, target=TARGET,
     for name, value in (("force_weight", force_weight), ("step", step)):
         if not (_is_number(value) and value > 0):
             raise ValueError(f"{name}={value!r} must be a finite number > 0")
-    _check_table(network, springs)
+    check_table(network, springs)
     if not hasattr(material, "K"):
         raise ValueError(f"material={material!r} is not a Material; ikL-tune needs its K")
     t0 = time.perf_counter()

@@ -179,3 +179,14 @@ def test_cube_writes_one_row_per_state(capsys, tmp_path, monkeypatch):
     assert [(row.variant, row.seed) for row in rows] == [("k const", 1), ("k const", 2), ("kL const", 1),
                                                          ("kL const", 2)]
     assert all(row.converged and row.nodes == len(small[row.seed]) for row in rows)
+
+
+def test_a_database_url_is_not_checked_as_a_file():
+    """--db accepts a server URL (cli_args.database); the output check must not read it as a path."""
+    import argparse
+
+    from ase_msm.cli_args import check_outputs, database
+
+    url = "postgresql://user@host/db"
+    assert database(url) == url
+    check_outputs(argparse.ArgumentParser(), argparse.Namespace(db=url, overwrite=False), "db")  # no SystemExit

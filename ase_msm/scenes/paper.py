@@ -6,7 +6,7 @@ import sys
 import numpy as np
 
 from .run import run_scene
-from .spec import VARIANTS, Scene, scene_from_dict
+from .spec import VARIANTS, scene_from_dict
 from .sweep import run_sweep
 
 BLOCK = [35.0, 7.5, 7.5]
@@ -173,7 +173,8 @@ def young_table(args):
     return 0
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -186,7 +187,7 @@ def plot_variants(reports_by_seed, path, overwrite=False):
     """Bar plot of the VARIANT_METRICS per variant (mean and spread over seeds) to a new ``path``."""
     from ..files import write_atomically
 
-    plt = _pyplot()
+    plt = pyplot()
     names = list(reports_by_seed[0])
     fig, axes = plt.subplots(1, len(VARIANT_METRICS), figsize=(12, 3.6))
     for ax, (where, _, label) in zip(axes, VARIANT_METRICS):
@@ -203,7 +204,7 @@ def plot_sweep(rows, path, overwrite=False):
     """Figure 14: E / E_theory against <S>, one line per variant, to a new file ``path``."""
     from ..files import write_atomically
 
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for name in dict.fromkeys(row["variant"] for row in rows):
         mine = [row for row in rows if row["variant"] == name]

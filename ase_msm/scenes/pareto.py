@@ -214,12 +214,10 @@ def write_csv(rows, path, overwrite=False):
 
 def plot_pareto(rows, path, overwrite=False):
     """Each measure's error against its scene's time, log axes, the front drawn, one panel each."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from ..files import write_atomically
+    from .paper import pyplot
+
+    plt = pyplot()
 
     fig, axes = plt.subplots(3, 3, figsize=(13, 11))
     for ax, (name, kind, _, error) in zip(axes.flat, MEASURES):

@@ -16,7 +16,7 @@ from ase.optimize import FIRE, LBFGS
 
 from .. import measures, springview
 from ..calculator import MSMCalculator
-from ..hardy import HardyProbes, default_radius, node_probes
+from ..hardy import HardyProbes, node_probes
 from ..loads import expand, uniaxial_atoms
 from ..network import Network, cubic_lattice_network, random_network
 from ..solve import MSMNewton, curvature_scale
@@ -157,9 +157,9 @@ def run_scene(scene, logfile=None, cache=None, overwrite=False):
 def _mechanics(run, scene, network, springs, material, paths, overwrite, net_key, table_key):
     outputs, metrics, load = set(scene.outputs), run.report["metrics"], scene.load
     probes = None
+    radius = scene.hardy.radius * float(np.mean(springs.rest_length_p))  # the probe radius, in Å
     if outputs & {"hardy_line", "strain_line"}:
         h = scene.hardy
-        radius = h.radius * float(np.mean(springs.rest_length_p))
         points = line_points(network, radius, h.points, h.axis, h.through or None)
         probes = run.effect("bonds line", lambda: HardyProbes(points, network.positions, springs.pairs_p2, radius),
                             key=_key(net_key, h), count="bond_matrix")
@@ -189,7 +189,6 @@ def _mechanics(run, scene, network, springs, material, paths, overwrite, net_key
                         count="relaxation")
     run.report["relaxation"], atoms.positions = result[0], result[1]
     if "hardy_nodes" in outputs:
-        radius = scene.hardy.radius * float(np.mean(springs.rest_length_p))
         nodes = run.effect("bonds nodes", lambda: node_probes(network, radius),
                            key=_key(net_key, "nodes", scene.hardy.radius), count="bond_matrix")
     if "bulk_stress" in outputs:
