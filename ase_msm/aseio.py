@@ -23,7 +23,7 @@ def read_msm_network(filename: str, index=None) -> Atoms:
     with np.load(filename, allow_pickle=False) as data:
         D = float(data["D"]) if "D" in data.files else 0.0
     atoms = network.make_atoms()
-    atoms.info.update(msm_cutoff=network.cutoff, msm_D=D)
+    atoms.info["msm_D"] = D  # make_atoms sets msm_cutoff
     atoms.calc = MSMCalculator(network.springs, D=D)
     return atoms
 

@@ -221,10 +221,15 @@ class MSMCalculator(Calculator):
         self._pass = last
         return last
 
+    def kernel_pass(self, atoms) -> KernelPass:
+        """The compiled pass at ``atoms`` (forces, S_p, L_p, J_n, ...), computed once per state."""
+        self.get_property("forces", atoms)
+        return self._pass
+
     def spring_tensions(self, atoms) -> tuple[np.ndarray, np.ndarray]:
         """Scalar spring forces S_p and lengths L_p at ``atoms`` (negative S: the spring pulls)."""
-        self.get_property("forces", atoms)
-        return self._pass.S_p, self._pass.L_p
+        last = self.kernel_pass(atoms)
+        return last.S_p, last.L_p
 
     def region_stress(self, atoms, select_p, volume: float) -> np.ndarray:
         """Virial stress (Voigt, ASE sign) of the springs ``select_p`` over ``volume``."""
@@ -248,6 +253,13 @@ class MSMCalculator(Calculator):
         return H if format == "sparse" else H.toarray()
 
 register_calculator(MSMCalculator)  # get_calculator_class("msm") is this class from now on
+
+
+def msm_calculator(atoms, use: str = "this needs") -> MSMCalculator:
+    """``atoms.calc`` if it is an MSMCalculator, else a ValueError naming what it is and ``use``."""
+    if not isinstance(atoms.calc, MSMCalculator):
+        raise ValueError(f"atoms.calc is {type(atoms.calc).__name__}; {use} an MSMCalculator")
+    return atoms.calc
 
 
 def _spring_table(value):

@@ -33,7 +33,7 @@ import numpy as np
 from scipy import sparse
 from scipy.spatial import cKDTree
 
-from .calculator import MSMCalculator
+from .calculator import msm_calculator
 from .checks import finite_points
 from .forces import VOIGT_I, VOIGT_J, spring_vectors, spring_virials
 
@@ -224,7 +224,7 @@ class HardyProbes:
 
     def stress(self, atoms) -> np.ndarray:
         """Hardy (Cauchy) stress (M, 6) at the probes, Eq. 16 over the deformed probe volume."""
-        calc = _msm_calculator(atoms)
+        calc = msm_calculator(atoms, "Hardy stress needs")
         if not np.array_equal(calc.springs.pairs_p2, self.pairs_p2):
             raise ValueError("the calculator's springs are not the springs these probes were built for")
         S_p, L_p = calc.spring_tensions(atoms)
@@ -234,12 +234,6 @@ class HardyProbes:
         sums_m15 = self._bonds_t @ np.hstack([spring_virials(x, self._ends_t, S_p[t], L_p[t]), self._moments(x)])
         J_m = np.linalg.det(self._fit(sums_m15[:, 6:]))
         return sums_m15[:, :6] / (self.volume * J_m)[:, None]
-
-
-def _msm_calculator(atoms):
-    if not isinstance(atoms.calc, MSMCalculator):
-        raise ValueError(f"atoms.calc is {type(atoms.calc).__name__}; Hardy stress needs an MSMCalculator")
-    return atoms.calc
 
 
 def node_probes(network, radius: float | None = None, inner_only: bool = False) -> "HardyProbes":
@@ -258,7 +252,7 @@ def hardy_stresses(atoms, radius: float | None = None) -> np.ndarray:
     ``atoms.get_stresses()``: each spring's virial split half to each node, over the
     calculator's volume, which sums to ``atoms.get_stress()``.
     """
-    springs = _msm_calculator(atoms).springs
+    springs = msm_calculator(atoms, "Hardy stress needs").springs
     if radius is None:
         radius = default_radius(springs.rest_length_p)
     return HardyProbes(atoms.positions, atoms.positions, springs.pairs_p2, radius).stress(atoms)

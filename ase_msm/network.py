@@ -160,9 +160,8 @@ def inner_mask(positions, box, cutoff):
     return np.all((positions >= cutoff) & (positions <= np.asarray(box) - cutoff), axis=1)
 
 
-def springs_within(positions, box, cutoff):
-    """All pairs i < j closer than ``cutoff``, sorted, rest length = their distance (``box`` unused:
-    the body is not periodic)."""
+def springs_within(positions, cutoff):
+    """All pairs i < j closer than ``cutoff``, sorted, rest length = their distance (a free body)."""
     pairs_p2, d_p = pairs_within(positions, cutoff)
     return SpringTable(pairs_p2, 1.0, d_p, n_nodes=len(positions))
 
@@ -258,7 +257,7 @@ def random_network(box=(10.0, 10.0, 10.0), min_dist: float = 0.46, cutoff: float
     if not (np.isfinite(cutoff) and cutoff > min_dist):
         raise ValueError(f"cutoff={cutoff!r} must be larger than min_dist={min_dist!r}")
     positions = spatial_order(random_points(box, min_dist, seed, max_rejections, attempts), cutoff)
-    springs = springs_within(positions, box, cutoff)
+    springs = springs_within(positions, cutoff)
     if len(springs) == 0:
         raise ValueError(f"box {tuple(np.asarray(box, float).tolist())} holds {len(positions)} node(s) and no spring "
                          f"for cutoff={cutoff}: it is too small")
@@ -281,4 +280,4 @@ def cubic_lattice_network(shape=(10, 10, 10), spacing: float = 1.0) -> Network:
     positions = (grid + 0.5) * spacing
     box = shape * spacing
     cutoff = 1.5 * spacing
-    return Network(positions, springs_within(positions, box, cutoff), box, cutoff)
+    return Network(positions, springs_within(positions, cutoff), box, cutoff)

@@ -51,7 +51,7 @@ def _is_free(cells, i, j, k, x, y, z, d2min):
 @numba.njit(cache=True)
 def _swept_addition(box, min_dist, attempts, seed, growth):
     """Fill ``cells`` (NaN = empty) with a Poisson stream of ``attempts`` candidates per sphere
-    volume (pi / 6) min_dist^3; returns (cells, nodes, candidates drawn, sweeps)."""
+    volume (pi / 6) min_dist^3; returns (cells, nodes)."""
     np.random.seed(seed)
     cell = min_dist / np.sqrt(3.0)
     s0, s1, s2 = int(np.ceil(box[0] / cell)), int(np.ceil(box[1] / cell)), int(np.ceil(box[2] / cell))
@@ -59,7 +59,7 @@ def _swept_addition(box, min_dist, attempts, seed, growth):
     d2min = min_dist * min_dist
     sphere = np.pi / 6.0 * min_dist**3
     row_volume = cell * cell * box[2]
-    n, drawn, sweeps, rate, t = 0, 0, 0, 1.0, 0.0
+    n, rate, t = 0, 1.0, 0.0
     while t < attempts:
         # a slice dt of RSA time, sized so that it adds about growth * n nodes
         dt = min((growth * n + 64.0) / rate * sphere / (box[0] * box[1] * box[2]), attempts - t)
@@ -80,10 +80,8 @@ def _swept_addition(box, min_dist, attempts, seed, growth):
                         continue
                     cells[i, j, k, 0], cells[i, j, k, 1], cells[i, j, k, 2] = x, y, z
                     n += 1
-        drawn += tried
-        sweeps += 1
         rate = max(n - before, 0.5) / max(tried, 1)
-    return cells, n, drawn, sweeps
+    return cells, n
 
 
 @numba.njit(cache=True)
@@ -109,7 +107,7 @@ def swept_points(box, min_dist, attempts, seed=0):
     attempts = float(attempts)
     if not (np.isfinite(attempts) and 0 < attempts <= 1e5):
         raise ValueError(f"attempts={attempts!r} must be a number in (0, 1e5]")
-    cells, n, _, _ = _swept_addition(box, min_dist, attempts, int(seed) % (2**32), GROWTH)
+    cells, n = _swept_addition(box, min_dist, attempts, int(seed) % (2**32), GROWTH)
     return _occupied(cells, n)
 
 

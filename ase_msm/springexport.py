@@ -18,15 +18,16 @@ from collections.abc import Mapping
 import numpy as np
 from ase import Atoms
 
+from .calculator import msm_calculator
 from .checks import finite_points
 from .files import PathLike, write_atomically
-from .springview import msm_calculator, scalar_arrays, spring_values
+from .springview import scalar_arrays, spring_values
 
 BOND_COLUMNS = ("index", "btype", "batom1", "batom2")
 
 
 def _nodes_and_values(atoms, values):
-    calc = msm_calculator(atoms)
+    calc = msm_calculator(atoms, "spring forces need")
     x = finite_points(atoms.positions)
     values = spring_values(atoms) if values is None else values
     return calc, x, scalar_arrays(values, len(calc.springs))
@@ -43,7 +44,7 @@ def _bounds(atoms, x):
 
 def write_lammps_data(path: PathLike, atoms: Atoms, overwrite: bool = False) -> str:
     """LAMMPS data file (atom_style bond) of the nodes of ``atoms`` and its calculator's springs."""
-    calc = msm_calculator(atoms)
+    calc = msm_calculator(atoms, "spring forces need")
     x = finite_points(atoms.positions)
     pairs = np.asarray(calc.springs.pairs_p2) + 1
     bounds = _bounds(atoms, x)

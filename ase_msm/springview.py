@@ -22,10 +22,10 @@ import numpy as np
 from ase import Atoms
 from ase.calculators.singlepoint import SinglePointCalculator
 
-from .calculator import MSMCalculator
+from .calculator import msm_calculator
 from .checks import finite_points
 from .files import PathLike, check_fresh, write_atomically, write_frames
-from .forces import VOIGT_I, VOIGT_J, compiled_kernel
+from .forces import VOIGT_I, VOIGT_J
 from .hardy import von_mises
 
 PARTS = ("total_p", "direct_p", "dispersive_p")
@@ -34,21 +34,12 @@ Slab = float | tuple[float, float] | None
 VOIGT_NAMES = tuple("xyz"[i] + "xyz"[j] for i, j in zip(VOIGT_I, VOIGT_J))  # xx yy zz yz xz xy
 
 
-def msm_calculator(atoms: Atoms) -> MSMCalculator:
-    """``atoms.calc`` if it is an MSMCalculator, else a ValueError naming what it is."""
-    if not isinstance(atoms.calc, MSMCalculator):
-        raise ValueError(f"atoms.calc is {type(atoms.calc).__name__}; spring forces need an MSMCalculator")
-    return atoms.calc
-
-
 def _kernel(atoms):
-    """The attached calculator's kernel at ``atoms``: (calc, S_p, L_p, J_n)."""
-    calc = msm_calculator(atoms)
-    positions = finite_points(atoms.positions)
-    if len(positions) != calc.springs.n_nodes:
-        raise ValueError(f"atoms has {len(positions)} nodes but the spring table is for {calc.springs.n_nodes}")
-    _, S_p, L_p, J_n, _ = compiled_kernel(positions, calc.arrays)
-    return calc, S_p, L_p, J_n
+    """The attached calculator's pass at ``atoms`` (its cached one if current): (calc, S_p, L_p, J_n),
+    copies, so the returned values never change with the calculator's cache."""
+    calc = msm_calculator(atoms, "spring forces need")
+    last = calc.kernel_pass(atoms)
+    return calc, last.S_p.copy(), last.L_p.copy(), last.J_n.copy()
 
 
 def _parts(arrays, S_p, L_p, J_n):
@@ -92,7 +83,7 @@ def slab_springs(atoms: Atoms, axis: int = 2, slab: float | tuple[float, float] 
     ``slab``: (lo, hi) in Å, or a thickness centred on the middle of the nodes along
     ``axis``; default one mean rest length.
     """
-    calc = msm_calculator(atoms)
+    calc = msm_calculator(atoms, "spring forces need")
     if axis not in (0, 1, 2):
         raise ValueError(f"axis={axis!r}; choose 0, 1 or 2 (x, y, z)")
     x = finite_points(atoms.positions)
@@ -135,7 +126,7 @@ def _draw(rows, path, axis, slab, titles, label, vmax, overwrite, cmap="coolwarm
     u, v = [c for c in range(3) if c != axis]
     drawn = []  # everything checked before a figure exists
     for atoms, columns, row_label in rows:
-        calc = msm_calculator(atoms)
+        calc = msm_calculator(atoms, "spring forces need")
         select_p = slab_springs(atoms, axis, slab)
         x = atoms.positions
         segments = np.stack([x[calc.arrays.a_p[select_p]][:, [u, v]], x[calc.arrays.b_p[select_p]][:, [u, v]]], axis=1)
@@ -233,7 +224,7 @@ def write_spring_midpoints(path: PathLike, atoms: Atoms, parts: Mapping[str, np.
     ``select_p`` (a bool mask or indices, e.g. ``slab_springs(atoms)``) writes only
     those springs, which keeps ase gui's view of a large network readable.
     """
-    calc = msm_calculator(atoms)
+    calc = msm_calculator(atoms, "spring forces need")
     x = finite_points(atoms.positions)
     arrays = scalar_arrays(parts, len(calc.springs))
     index_p = np.arange(len(calc.springs))

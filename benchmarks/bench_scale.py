@@ -73,7 +73,7 @@ def run_one(box, preconditioner, fmax_rel, warm=True):
 
     def network():
         positions = spatial_order(points, cutoff)
-        return Network(positions, springs_within(positions, (box,) * 3, cutoff), (box,) * 3, cutoff)
+        return Network(positions, springs_within(positions, cutoff), (box,) * 3, cutoff)
 
     net = stage("springs", network)
     del points

@@ -52,7 +52,7 @@ def test_float32_input_is_promoted(small_random):
     """float32 positions, lengths and stiffness become float64 everywhere; the rest state
     built from them is exactly at rest (no mixed precision)."""
     x32 = small_random.positions.astype(np.float32)
-    springs = springs_within(x32, small_random.box.astype(np.float32), np.float32(small_random.cutoff))
+    springs = springs_within(x32, np.float32(small_random.cutoff))
     springs = springs.replace(stiffness=springs.stiffness_p.astype(np.float32) * np.float32(3.0))
     net = Network(x32, springs, small_random.box.astype(np.float32), np.float32(small_random.cutoff))
     assert net.positions.dtype == springs.rest_length_p.dtype == springs.stiffness_p.dtype == np.float64
