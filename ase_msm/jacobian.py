@@ -44,9 +44,7 @@ def hessian_product(v_n3, a_p, b_p, u_p3, c_p, kd_p, kl_p, inv_L0_p, inv_degree_
         for p in range(a_p.size):  # pass 2: the redistributed change of J
             a, b = a_p[p], b_p[p]
             g = (dJ_n[a] * inv_degree_n[a] + dJ_n[b] * inv_degree_n[b]) * inv_L0_p[p]
-            for c in range(3):
-                out_n3[a, c] -= g * u_p3[p, c]
-                out_n3[b, c] += g * u_p3[p, c]
+            scatter_pair(out_n3, a, b, g * u_p3[p, 0], g * u_p3[p, 1], g * u_p3[p, 2])
 
 
 @numba.njit(cache=True)
