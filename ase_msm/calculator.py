@@ -210,7 +210,8 @@ class MSMCalculator(Calculator):
         self._pass = None  # no stale pass survives an error below
         if len(self.atoms) != self.springs.n_nodes:
             raise ValueError(f"atoms has {len(self.atoms)} nodes but the spring table is for {self.springs.n_nodes}")
-        last = KernelPass(self.atoms.positions, self.arrays, self.min_length_ratio, node_virials, self.threaded)
+        last = KernelPass(self.atoms.positions, self.arrays, self.min_length_ratio, node_virials, self.threaded,
+                          self.spring_cell(self.atoms))
         last.check_finite()
         if last.n_collapsed:
             L_p = last.L_p
@@ -220,6 +221,18 @@ class MSMCalculator(Calculator):
                 f"{L_p[p] / self.arrays.L0_p[p]:.3g} of its rest length; below min_length_ratio={self.min_length_ratio}")
         self._pass = last
         return last
+
+    def spring_cell(self, atoms):
+        """The cell the springs live in (None for a free table); atoms.pbc must match the table."""
+        pbc = atoms.pbc
+        if self.springs.periodic:
+            if not pbc.all():
+                raise ValueError(f"the spring table is periodic but atoms.pbc is {pbc.tolist()}; set atoms.pbc = True")
+            return atoms.cell.array
+        if pbc.any():
+            raise ValueError(f"atoms.pbc is {pbc.tolist()} but the spring table is not periodic (its springs cross no "
+                             "cell boundary); build a periodic network (pbc=True) or set atoms.pbc = False")
+        return None
 
     def kernel_pass(self, atoms) -> KernelPass:
         """The compiled pass at ``atoms`` (forces, S_p, L_p, J_n, ...), computed once per state."""
@@ -234,7 +247,7 @@ class MSMCalculator(Calculator):
     def region_stress(self, atoms, select_p, volume: float) -> np.ndarray:
         """Virial stress (Voigt, ASE sign) of the springs ``select_p`` over ``volume``."""
         S_p, L_p = self.spring_tensions(atoms)
-        virial_p6 = spring_virials(self._pass.positions, self.arrays, S_p, L_p)
+        virial_p6 = spring_virials(self._pass.positions, self.arrays, S_p, L_p, self.spring_cell(self.atoms))
         return virial_p6[select_p].sum(axis=0) / float(volume)
 
     def get_hessian(self, atoms, format: str = "sparse"):
@@ -249,7 +262,7 @@ class MSMCalculator(Calculator):
         if format not in ("sparse", "dense"):
             raise ValueError(f"format={format!r}; choose 'sparse' or 'dense'")
         S_p, L_p = self.spring_tensions(atoms)
-        H = Linearisation(self._pass.positions, self.arrays, S_p, L_p).hessian()
+        H = Linearisation(self._pass.positions, self.arrays, S_p, L_p, cell=self.spring_cell(self.atoms)).hessian()
         return H if format == "sparse" else H.toarray()
 
 register_calculator(MSMCalculator)  # get_calculator_class("msm") is this class from now on

@@ -16,19 +16,29 @@ to first order in the strain).  With that reading the forces derive from the ene
 
 whenever k L0^2 is the same for all springs of each node (or D = 0).  Otherwise the
 forces are *not* the gradient of any energy (their Jacobian is not symmetric) and E
-is only a report.  ``KernelPass`` (the compiled loops of ``ase_msm.kernel``: forces,
-energy and virial in one call) and ``reference_kernel`` (numpy, with ``energy`` and
-``spring_virials``) compute the same thing; the tests check one against the other.
-``compiled_kernel`` is ``KernelPass`` as a tuple, raising on non-finite positions.
+is only a report.  Spring vectors come from ``ase_msm.geometry`` (free or periodic).
+
+``KernelPass`` is one evaluation (forces, energy and virial in one call) by the backend
+that ``SpringArrays.backend`` names: "compiled" (the numba loops of ``ase_msm.kernel``)
+or "reference" (numpy, ``ase_msm.reference``).  A backend is a module with
+``evaluate(x_n3, cell_33, arrays, collapse, out, threaded)`` that fills the output
+arrays of ``out`` (a KernelPass) and returns (energy, min_p L_p - collapse L0_p, a
+number that is finite iff the inputs and sums were); ``BACKENDS`` lists them, so a new
+one (a GPU kernel, say) is one module and one line here.  The tests check the backends
+against each other.  ``compiled_kernel`` and ``reference_kernel`` give a pass as a
+tuple, raising on non-finite positions.
 """
 import copy
 import functools
+import importlib
 import math
 
 import numpy as np
 
-from . import kernel
 from .checks import finite_points
+from .geometry import NO_SHIFTS, check_cell, spring_vectors
+
+BACKENDS = {"compiled": "ase_msm.kernel", "reference": "ase_msm.reference"}  # name -> module with evaluate()
 
 
 def _frozen(array, dtype=np.float64):
@@ -38,9 +48,14 @@ def _frozen(array, dtype=np.float64):
 
 
 class SpringArrays:
-    """The per-spring and per-node constants the kernel reads, built once per table (read-only)."""
+    """The per-spring and per-node constants the kernel reads, built once per table (read-only),
+    and the ``backend`` (a name in ``BACKENDS``) that evaluates them."""
 
-    def __init__(self, springs, D):
+    def __init__(self, springs, D, backend: str = "compiled"):
+        if backend not in BACKENDS:
+            raise ValueError(f"backend={backend!r}; choose one of {sorted(BACKENDS)}")
+        self.backend = backend
+        self.evaluate = importlib.import_module(BACKENDS[backend]).evaluate
         self.D = float(D)
         self.n_nodes = springs.n_nodes
         if self.n_nodes >= 2**31:
@@ -50,6 +65,8 @@ class SpringArrays:
         self.k_p = _frozen(springs.stiffness_p)
         self.L0_p = _frozen(springs.rest_length_p)
         self.inv_L0_p = _frozen(1.0 / self.L0_p)
+        self.periodic = springs.periodic
+        self.shift_p3 = springs.shift_p3 if self.periodic else NO_SHIFTS
         degree_n = springs.degree_n
         self.inv_degree_n = _frozen(np.divide(1.0, degree_n, out=np.zeros(self.n_nodes), where=degree_n > 0))
 
@@ -64,6 +81,19 @@ class SpringArrays:
         """The arguments of ``kernel.two_pass(...)`` after the positions (kl2_sum_n is unread for D = 0)."""
         kl2_sum_n = self.kl2_sum_n if self.D != 0.0 else self.inv_degree_n
         return self.a_p, self.b_p, self.k_p, self.L0_p, self.inv_L0_p, self.D, self.inv_degree_n, kl2_sum_n
+
+    def spring_vectors(self, positions_n3, cell=None):
+        """The spring vectors at ``positions_n3`` (``cell``: a periodic table's cell)."""
+        shifts = self.shift_p3 if self.periodic else None
+        return spring_vectors(positions_n3, np.stack([self.a_p, self.b_p], axis=1), shifts, cell)
+
+    def with_backend(self, backend: str):
+        """The same arrays evaluated by another backend."""
+        other = copy.copy(self)
+        if backend not in BACKENDS:
+            raise ValueError(f"backend={backend!r}; choose one of {sorted(BACKENDS)}")
+        other.backend, other.evaluate = backend, importlib.import_module(BACKENDS[backend]).evaluate
+        return other
 
     def replace(self, stiffness=None, rest_length=None):
         """The same springs with other k_p and/or L0_p, unvalidated (k of any sign: tuning
@@ -83,15 +113,17 @@ class SpringArrays:
 
 
 class KernelPass:
-    """One compiled evaluation at ``positions_n3``: forces f_n3, tensions S_p, lengths L_p,
-    node sums J_n, the energy, the virial (Voigt, eV), per-node virials (or None), and
-    the counts of collapsed springs and of non-finite lengths.  ``threaded``: on numba's
-    threads (``numba.set_num_threads``); not with ``node_virials``."""
+    """One evaluation at ``positions_n3`` (and ``cell``, for a periodic table): forces f_n3,
+    tensions S_p, lengths L_p, node sums J_n, the energy, the virial (Voigt, eV), per-node
+    virials (or None), and the counts of collapsed springs and of non-finite lengths.
+    ``threaded``: on numba's threads (``numba.set_num_threads``); not with ``node_virials``
+    or periodic tables (the serial loops run then)."""
 
-    calls = 0  # compiled evaluations so far, all instances (tests count skipped work with it)
+    calls = 0  # evaluations so far, all instances (tests count skipped work with it)
 
-    def __init__(self, positions_n3, arrays, collapse=0.0, node_virials=False, threaded=False):
+    def __init__(self, positions_n3, arrays, collapse=0.0, node_virials=False, threaded=False, cell=None):
         KernelPass.calls += 1
+        cell_33 = check_cell(cell, arrays.periodic)
         self.arrays, self.collapse = arrays, float(collapse)
         x_n3 = np.ascontiguousarray(positions_n3, dtype=np.float64)
         if x_n3.shape != (arrays.n_nodes, 3):
@@ -101,10 +133,7 @@ class KernelPass:
         self.forces, self.S_p, self.L_p, self.J_n = np.empty((n, 3)), np.empty(P), np.empty(P), np.empty(n)
         self.virial = np.empty(6)
         self.node_virials = np.empty((n, 6)) if node_virials else None
-        function = (kernel.two_pass_threaded() if threaded and not node_virials
-                    else kernel.two_pass(arrays.D != 0.0, node_virials))
-        self.energy, gap, check = function(x_n3, *arrays.kernel_inputs, self.collapse, self.forces, self.S_p, self.L_p,
-                                           self.J_n, self.virial, _NO_NODES if self.node_virials is None else self.node_virials)
+        self.energy, gap, check = arrays.evaluate(x_n3, cell_33, arrays, self.collapse, self, threaded)
         self.n_collapsed = self.n_bad = 0
         if not (gap > 0.0 and math.isfinite(check)):  # look closer
             finite_p = np.isfinite(self.L_p)
@@ -122,51 +151,33 @@ class KernelPass:
             raise ValueError("the energy or the virial overflows (positions too large)")
 
 
-_NO_NODES = np.empty((0, 6))
-
-
-def compiled_kernel(positions_n3, arrays, collapse=0.0):
-    """Two-pass forces with numba (``KernelPass`` has the energy and virial as well).
+def compiled_kernel(positions_n3, arrays, collapse=0.0, cell=None):
+    """Two-pass forces by ``arrays``' backend (``KernelPass`` has the energy and virial as well).
 
     Returns forces f_n3, tensions S_p, lengths L_p, node sums J_n and
     the number of springs no longer than ``collapse`` times their rest length.
     """
-    out = KernelPass(positions_n3, arrays, collapse)
+    out = KernelPass(positions_n3, arrays, collapse, cell=cell)
     out.check_finite()
     return out.forces, out.S_p, out.L_p, out.J_n, out.n_collapsed
 
 
-def reference_kernel(positions_n3, arrays, collapse=0.0):
-    """The same as ``compiled_kernel`` in plain numpy, for cross-checks."""
-    x_n3 = np.asarray(positions_n3, dtype=np.float64)
-    a_p, b_p, n, D = arrays.a_p, arrays.b_p, arrays.n_nodes, arrays.D
-    d_p3 = x_n3[b_p] - x_n3[a_p]
-    L_p = np.linalg.norm(d_p3, axis=1)
-    F_p = -arrays.k_p * (L_p - arrays.L0_p)
-    j_p = 0.5 * D * F_p * arrays.L0_p
-    J_n = np.bincount(a_p, j_p, n) + np.bincount(b_p, j_p, n)
-    share_n = J_n * arrays.inv_degree_n
-    S_p = (1.0 - abs(D)) * F_p + (share_n[a_p] + share_n[b_p]) / arrays.L0_p
-    g_p3 = (S_p / L_p)[:, None] * d_p3
-    f_n3 = np.stack([np.bincount(b_p, g_p3[:, c], n) - np.bincount(a_p, g_p3[:, c], n)
-                     for c in range(3)], axis=1)
-    return f_n3, S_p, L_p, J_n, int(np.count_nonzero(L_p <= collapse * arrays.L0_p))
-
-
-def spring_vectors(positions_n3, pairs_p2):
-    """Spring vectors d_p = x_b - x_a (P, 3) for springs ``pairs_p2`` = (a, b)."""
-    x_n3 = np.asarray(positions_n3, dtype=np.float64)
-    return x_n3[pairs_p2[:, 1]] - x_n3[pairs_p2[:, 0]]
+def reference_kernel(positions_n3, arrays, collapse=0.0, cell=None):
+    """The same as ``compiled_kernel`` by the numpy backend, for cross-checks."""
+    return compiled_kernel(positions_n3, arrays.with_backend("reference"), collapse, cell)
 
 
 VOIGT_I, VOIGT_J = [0, 1, 2, 1, 0, 0], [0, 1, 2, 2, 2, 1]
 
 
-def spring_virials(positions_n3, arrays, S_p, L_p):
-    """Per-spring virial -S_p L_p u_p (x) u_p as Voigt rows (xx yy zz yz xz xy), eV."""
-    x_n3 = np.asarray(positions_n3, dtype=np.float64)
-    d_p3 = x_n3[arrays.b_p] - x_n3[arrays.a_p]
+def virial_rows(d_p3, S_p, L_p):
+    """Per-spring virial -S_p L_p u_p (x) u_p of spring vectors d_p3 as Voigt rows (xx yy zz yz xz xy), eV."""
     return (-S_p / L_p)[:, None] * d_p3[:, VOIGT_I] * d_p3[:, VOIGT_J]
+
+
+def spring_virials(positions_n3, arrays, S_p, L_p, cell=None):
+    """``virial_rows`` of every spring at ``positions_n3`` (``cell``: a periodic table's)."""
+    return virial_rows(arrays.spring_vectors(positions_n3, cell), S_p, L_p)
 
 
 def energy(arrays, L_p, J_n):

@@ -22,7 +22,6 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .forces import spring_vectors
 from .solve import allowed_projectors
 
 
@@ -35,10 +34,10 @@ def _node_sums_n33(springs, u_p3, v_p3):
                      for c in range(9)], axis=1).reshape(n, 3, 3)
 
 
-def local_deformation(springs, reference_n3, positions_n3):
-    """Per-node least-squares deformation gradients F_n (n, 3, 3), and the mask of nodes whose springs span 3D."""
-    return _local_deformation(springs, spring_vectors(reference_n3, springs.pairs_p2),
-                              spring_vectors(positions_n3, springs.pairs_p2))
+def local_deformation(springs, reference_n3, positions_n3, reference_cell=None, cell=None):
+    """Per-node least-squares deformation gradients F_n (n, 3, 3), and the mask of nodes whose springs span 3D
+    (the cells: a periodic table's, at the reference and now)."""
+    return _local_deformation(springs, springs.vectors(reference_n3, reference_cell), springs.vectors(positions_n3, cell))
 
 
 def _local_deformation(springs, d0_p3, d_p3):
@@ -48,10 +47,10 @@ def _local_deformation(springs, d0_p3, d_p3):
     return _node_sums_n33(springs, d_p3, d0_p3) @ np.linalg.pinv(B_n33, hermitian=True), full_n
 
 
-def inverted_springs(springs, reference_n3, positions_n3):
+def inverted_springs(springs, reference_n3, positions_n3, reference_cell=None, cell=None):
     """Bool mask of springs turned inside out relative to ``reference_n3`` (module docstring)."""
-    d0_p3 = spring_vectors(reference_n3, springs.pairs_p2)
-    d_p3 = spring_vectors(positions_n3, springs.pairs_p2)
+    d0_p3 = springs.vectors(reference_n3, reference_cell)
+    d_p3 = springs.vectors(positions_n3, cell)
     F_n33, full_n = _local_deformation(springs, d0_p3, d_p3)
     a_p, b_p = springs.pairs_p2[:, 0], springs.pairs_p2[:, 1]
     flipped_n = full_n & (np.linalg.det(F_n33) <= 0)

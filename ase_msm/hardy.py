@@ -9,7 +9,7 @@ inside the probe,
 so a spring whose sphere lies wholly in the probe counts fully.  The local stress is
 Eq. 16 over the probe volume, in ASE sign (tension positive, Voigt xx yy zz yz xz xy):
 
-    sigma_m = (1/V_m) sum_p B_mp (-S_p L_p u_p (x) u_p)      (forces.spring_virials).
+    sigma_m = (1/V_m) sum_p B_mp (-S_p L_p u_p (x) u_p)      (forces.virial_rows).
 
 Only the springs that touch a probe (the nonzero columns of B) enter the sums.
 
@@ -26,7 +26,6 @@ stress) divided by J_m.  The strain is the symmetric part of F - I (small strain
 the Green-Lagrange tensor (F^T F - I) / 2, both as Voigt rows of tensor components
 (no factor 2 on the shear entries).
 """
-from types import SimpleNamespace
 
 import numba
 import numpy as np
@@ -35,7 +34,8 @@ from scipy.spatial import cKDTree
 
 from .calculator import msm_calculator
 from .checks import finite_points
-from .forces import VOIGT_I, VOIGT_J, spring_vectors, spring_virials
+from .forces import VOIGT_I, VOIGT_J, virial_rows
+from .geometry import check_cell, spring_vectors
 
 RADIUS_FACTOR = 1.5  # the paper's probe radius, 1.5 <L>
 MEASURES = ("small", "green")
@@ -94,14 +94,26 @@ def default_radius(lengths_p):
 CHUNK = 1024  # probes per block of the bond-matrix build
 
 
-def bond_matrix(probes_m3, positions_n3, pairs_p2, radius, chunk=CHUNK):
+def _periodic_box(shift_p3, cell):
+    """The box lengths of a periodic table's orthorhombic cell (None for a free table)."""
+    if shift_p3 is None:
+        return None
+    cell_33 = check_cell(cell, True)
+    if np.any(cell_33 != np.diag(np.diag(cell_33))) or np.any(np.diag(cell_33) <= 0):
+        raise ValueError(f"Hardy probes in a periodic cell need an orthorhombic cell, got {cell_33.tolist()}")
+    return np.diag(cell_33).copy()
+
+
+def bond_matrix(probes_m3, positions_n3, pairs_p2, radius, chunk=CHUNK, shift_p3=None, cell=None):
     """Bond values B_mp (Section 4) as a csr_matrix of shape (M, P), zeros not stored.
 
-    Spring p joins nodes ``pairs_p2[p]`` at ``positions_n3``; its influence sphere has
-    radius L_p / 2 at its midpoint.  Candidates come from KD-tree queries at
-    ``radius`` + max L_p / 2, ``chunk`` probes at a time, each block's rows appended
-    straight to the CSR arrays (grown in place), so the peak memory is the matrix
-    plus one block; the result does not depend on ``chunk``.
+    Spring p joins nodes ``pairs_p2[p]`` at ``positions_n3`` (through the cell shifts
+    ``shift_p3`` of a periodic table, in the orthorhombic ``cell``: probes then see the
+    springs' nearest periodic images); its influence sphere has radius L_p / 2 at its
+    midpoint.  Candidates come from KD-tree queries at ``radius`` + max L_p / 2,
+    ``chunk`` probes at a time, each block's rows appended straight to the CSR arrays
+    (grown in place), so the peak memory is the matrix plus one block; the result does
+    not depend on ``chunk``.
     """
     probes = finite_points(probes_m3, "probes", "probe")
     positions = finite_points(positions_n3)
@@ -110,7 +122,8 @@ def bond_matrix(probes_m3, positions_n3, pairs_p2, radius, chunk=CHUNK):
     chunk = int(chunk)
     if chunk < 1:
         raise ValueError(f"chunk={chunk!r} must be a positive number of probes")
-    vectors_p3 = spring_vectors(positions, pairs)
+    box = _periodic_box(shift_p3, cell)
+    vectors_p3 = spring_vectors(positions, pairs, shift_p3, cell)
     half_p = 0.5 * np.linalg.norm(vectors_p3, axis=1)
     if np.any(half_p == 0):
         p = int(np.flatnonzero(half_p == 0)[0])
@@ -118,14 +131,18 @@ def bond_matrix(probes_m3, positions_n3, pairs_p2, radius, chunk=CHUNK):
     shape = (len(probes), len(pairs))
     if not (len(probes) and len(pairs)):
         return sparse.csr_matrix(shape)
-    midpoints = cKDTree(positions[pairs[:, 0]] + 0.5 * vectors_p3)
+    midpoints_p3 = positions[pairs[:, 0]] + 0.5 * vectors_p3
     del vectors_p3
+    if box is not None:  # cKDTree's periodic metric wants points in [0, box)
+        midpoints_p3, probes = np.mod(midpoints_p3, box) % box, np.mod(probes, box) % box
+    midpoints = cKDTree(midpoints_p3, boxsize=box)
+    del midpoints_p3
     index = np.int32 if len(pairs) < 2**31 else np.int64
     indptr = np.zeros(len(probes) + 1, np.int64)
     data, indices, nnz = np.empty(0), np.empty(0, index), 0
     for start in range(0, len(probes), chunk):
-        near = cKDTree(probes[start:start + chunk]).sparse_distance_matrix(midpoints, radius + half_p.max(),
-                                                                           output_type="ndarray")
+        near = cKDTree(probes[start:start + chunk], boxsize=box).sparse_distance_matrix(
+            midpoints, radius + half_p.max(), output_type="ndarray")
         r = half_p[near["j"]]
         value = _lens(radius, r, near["v"]) / (4.0 / 3.0 * np.pi * r**3)
         keep = np.flatnonzero(value > 0)
@@ -154,28 +171,32 @@ class HardyProbes:
     """Probe spheres at ``points_m3`` of one radius, with their bond matrix.
 
     The bond matrix is built once from ``reference_positions_n3`` and the springs
-    ``pairs_p2`` (the spring order must be the calculator's).  ``radius`` defaults to
+    ``pairs_p2`` (the spring order must be the calculator's; ``shift_p3`` and the
+    reference ``cell`` for a periodic table, whose cell the atoms then carry).  ``radius`` defaults to
     1.5 times the mean reference spring length (the mean rest length for a network's
     own positions).  Every probe must cover springs spanning all three directions
     (else the strain fit is singular): a probe that does not raises ValueError.
     """
 
-    def __init__(self, points_m3, reference_positions_n3, pairs_p2, radius: float | None = None):
+    def __init__(self, points_m3, reference_positions_n3, pairs_p2, radius: float | None = None, shift_p3=None,
+                 cell=None):
         self.points_m3 = finite_points(points_m3, "points", "probe")
         self.reference_positions_n3 = finite_points(reference_positions_n3, "reference positions")
         self.pairs_p2 = _pairs(pairs_p2, len(self.reference_positions_n3))
-        self.d0_p3 = spring_vectors(self.reference_positions_n3, self.pairs_p2)
+        self.shift_p3 = shift_p3
+        self.d0_p3 = spring_vectors(self.reference_positions_n3, self.pairs_p2, shift_p3, cell)
         if radius is None:
             radius = default_radius(np.linalg.norm(self.d0_p3, axis=1))
         self.radius = _radius(radius)
         self.volume = 4.0 / 3.0 * np.pi * self.radius**3
-        self.bonds = bond_matrix(self.points_m3, self.reference_positions_n3, self.pairs_p2, self.radius)
+        self.bonds = bond_matrix(self.points_m3, self.reference_positions_n3, self.pairs_p2, self.radius,
+                                 shift_p3=shift_p3, cell=cell)
         # the springs that touch a probe (B's nonzero columns): the only ones stress and strain read
         self.touched_p = np.flatnonzero(np.bincount(self.bonds.indices, minlength=self.bonds.shape[1]))
         all_touched = self.touched_p.size == self.bonds.shape[1]  # node probes: no second copy of B
         self._bonds_t = self.bonds if all_touched else self.bonds[:, self.touched_p]
         self._pairs_t2 = self.pairs_p2[self.touched_p]
-        self._ends_t = SimpleNamespace(a_p=self._pairs_t2[:, 0], b_p=self._pairs_t2[:, 1])
+        self._shift_t3 = None if shift_p3 is None else shift_p3[self.touched_p]
         self._d0_t3 = self.d0_p3[self.touched_p]
         self.normal_m33 = (self._bonds_t @ _outer9(self._d0_t3, self._d0_t3)).reshape(-1, 3, 3)
         self._check_normal()
@@ -195,27 +216,27 @@ class HardyProbes:
             raise ValueError(f"probe {m} at {self.points_m3[m].tolist()} (radius {self.radius:.4g}) covers "
                              f"{count} springs that do not span three directions; the strain fit is singular")
 
-    def _moments(self, positions_n3):
-        """d_p (x) d0_p (T, 9) at ``positions_n3`` for the touched springs."""
+    def _vectors(self, positions_n3, cell=None):
+        """The touched springs' vectors (T, 3) at ``positions_n3`` (and ``cell``)."""
         x = finite_points(positions_n3)
         if x.shape != self.reference_positions_n3.shape:
             raise ValueError(f"positions have shape {x.shape}, the reference {self.reference_positions_n3.shape}")
-        return _outer9(spring_vectors(x, self._pairs_t2), self._d0_t3)
+        return spring_vectors(x, self._pairs_t2, self._shift_t3, cell)
 
     def _fit(self, moment_m9):
         # F A = G with A symmetric  <=>  A F^T = G^T
         moment_m33 = moment_m9.reshape(-1, 3, 3)
         return np.swapaxes(np.linalg.solve(self.normal_m33, np.swapaxes(moment_m33, 1, 2)), 1, 2)
 
-    def deformation_gradient(self, positions_n3) -> np.ndarray:
+    def deformation_gradient(self, positions_n3, cell=None) -> np.ndarray:
         """Least-squares F_m (M, 3, 3) over each probe's springs, weighted by B_mp."""
-        return self._fit(self._bonds_t @ self._moments(positions_n3))
+        return self._fit(self._bonds_t @ _outer9(self._vectors(positions_n3, cell), self._d0_t3))
 
-    def strain(self, positions_n3, measure: str = "small") -> np.ndarray:
+    def strain(self, positions_n3, measure: str = "small", cell=None) -> np.ndarray:
         """Local strain (M, 6) Voigt rows, tensor components: sym(F) - I or (F^T F - I) / 2."""
         if measure not in MEASURES:
             raise ValueError(f"measure={measure!r}; choose one of {MEASURES}")
-        F = self.deformation_gradient(positions_n3)
+        F = self.deformation_gradient(positions_n3, cell)
         if measure == "small":
             tensor = 0.5 * (F + np.swapaxes(F, 1, 2)) - np.eye(3)
         else:
@@ -228,10 +249,10 @@ class HardyProbes:
         if not np.array_equal(calc.springs.pairs_p2, self.pairs_p2):
             raise ValueError("the calculator's springs are not the springs these probes were built for")
         S_p, L_p = calc.spring_tensions(atoms)
-        x = atoms.positions
         t = self.touched_p
+        d_t3 = self._vectors(atoms.positions, atoms.cell.array)
         # one pass over B for both the virial and the fit of F (J = det F), touched springs only
-        sums_m15 = self._bonds_t @ np.hstack([spring_virials(x, self._ends_t, S_p[t], L_p[t]), self._moments(x)])
+        sums_m15 = self._bonds_t @ np.hstack([virial_rows(d_t3, S_p[t], L_p[t]), _outer9(d_t3, self._d0_t3)])
         J_m = np.linalg.det(self._fit(sums_m15[:, 6:]))
         return sums_m15[:, :6] / (self.volume * J_m)[:, None]
 
@@ -241,7 +262,8 @@ def node_probes(network, radius: float | None = None, inner_only: bool = False) 
     points = network.positions[network.inner] if inner_only else network.positions
     if radius is None:
         radius = default_radius(network.springs.rest_length_p)
-    return HardyProbes(points, network.positions, network.springs.pairs_p2, radius)
+    springs = network.springs
+    return HardyProbes(points, network.positions, springs.pairs_p2, radius, springs.shift_p3, np.diag(network.box))
 
 
 def hardy_stresses(atoms, radius: float | None = None) -> np.ndarray:
@@ -255,7 +277,8 @@ def hardy_stresses(atoms, radius: float | None = None) -> np.ndarray:
     springs = msm_calculator(atoms, "Hardy stress needs").springs
     if radius is None:
         radius = default_radius(springs.rest_length_p)
-    return HardyProbes(atoms.positions, atoms.positions, springs.pairs_p2, radius).stress(atoms)
+    return HardyProbes(atoms.positions, atoms.positions, springs.pairs_p2, radius, springs.shift_p3,
+                       atoms.cell.array).stress(atoms)
 
 
 def von_mises(stress_x6) -> np.ndarray:

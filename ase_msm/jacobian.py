@@ -17,6 +17,7 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 
+from .geometry import check_cell, spring_vector
 from .kernel import scatter_pair
 
 
@@ -79,10 +80,12 @@ def _node_blocks(a_p, b_p, u_p3, c_p, kd_p, kl_p, inv_L0_p, inv_degree_n, disper
 
 
 @numba.njit(cache=True)
-def _unit_vectors(x_n3, a_p, b_p, L_p, out_p3):
-    for p in range(a_p.size):
-        for c in range(3):
-            out_p3[p, c] = (x_n3[b_p[p], c] - x_n3[a_p[p], c]) / L_p[p]
+def _unit_vectors(x_n3, cell_33, shift_p3, keep_p, L_p, a_p, b_p, periodic, out_p3):
+    """u_p = d_p / L_p of the springs ``keep_p`` (``geometry.spring_vector``)."""
+    for i in range(keep_p.size):
+        p = keep_p[i]
+        dx, dy, dz = spring_vector(x_n3, a_p[p], b_p[p], p, shift_p3, cell_33, periodic)
+        out_p3[i, 0], out_p3[i, 1], out_p3[i, 2] = dx / L_p[p], dy / L_p[p], dz / L_p[p]
 
 
 def _readonly(array):
@@ -93,22 +96,26 @@ def _readonly(array):
 class Linearisation:
     """H = -df/dx of the two-pass forces at one configuration.
 
-    Built from the positions and the kernel's tensions S_p and lengths L_p there
-    (``forces.compiled_kernel``); ``arrays`` is the kernel's ``SpringArrays``.
+    Built from the positions (and the cell, for a periodic table) and the kernel's
+    tensions S_p and lengths L_p there (``forces.compiled_kernel``); ``arrays`` is the
+    kernel's ``SpringArrays``.
     ``select_p`` (bool mask) keeps only some springs: H stays exact in the rows and
     columns of every node all of whose springs are kept (drop springs between fixed
     nodes to save work; the degrees b_n remain those of the whole table).
     """
 
-    def __init__(self, positions_n3, arrays, S_p, L_p, select_p=None):
+    def __init__(self, positions_n3, arrays, S_p, L_p, select_p=None, cell=None):
         x_n3 = np.ascontiguousarray(positions_n3, dtype=np.float64)
-        keep = slice(None) if select_p is None else np.flatnonzero(select_p)
+        keep_p = np.arange(len(arrays.a_p)) if select_p is None else np.flatnonzero(select_p)
+        keep = slice(None) if select_p is None else keep_p
         self.D, self.n_nodes, self.inv_degree_n = arrays.D, arrays.n_nodes, arrays.inv_degree_n
         # read-only whether or not select_p copies them: one compiled signature of the loops below
         self.a_p, self.b_p, self.inv_L0_p = (_readonly(v[keep]) for v in (arrays.a_p, arrays.b_p, arrays.inv_L0_p))
-        L_p = np.asarray(L_p)[keep]
-        self.u_p3 = np.empty((len(L_p), 3))
-        _unit_vectors(x_n3, self.a_p, self.b_p, L_p, self.u_p3)
+        L_p = np.ascontiguousarray(L_p, dtype=np.float64)
+        self.u_p3 = np.empty((len(keep_p), 3))
+        _unit_vectors(x_n3, check_cell(cell, arrays.periodic), arrays.shift_p3, keep_p, L_p, arrays.a_p, arrays.b_p,
+                      arrays.periodic, self.u_p3)
+        L_p = L_p[keep]
         self.c_p = np.asarray(S_p)[keep] / L_p
         self.k_p = arrays.k_p[keep]
         self.kd_p = (1.0 - abs(arrays.D)) * self.k_p

@@ -2,22 +2,25 @@
 
 Pass 1 over the springs gives lengths, the direct forces and the energy (D = 0: all of
 the forces); with D != 0 it accumulates J_n and pass 2 redistributes it.  The virial
-comes in the same call: W = -sum_n x_n (x) f_n over the nodes, which equals the spring
-sum -sum_p S_p L_p u_p (x) u_p for pairwise central forces in a non-periodic body, at
-the cost of N instead of P terms.  The per-node variant instead gives each spring's
-virial half to each of its nodes (ASE's ``stresses``) and sums those.
+comes in the same call.  In a free body it is W = -sum_n x_n (x) f_n over the nodes,
+which equals the spring sum -sum_p S_p L_p u_p (x) u_p for pairwise central forces, at
+the cost of N instead of P terms; in a periodic cell (where x_n (x) f_n depends on the
+image) it is the spring sum.  The per-node variant gives each spring's virial half to
+each of its nodes (ASE's ``stresses``) and sums those.  Spring vectors come from
+``geometry.spring_vector`` (free, or with the springs' cell shifts).
 
 No test inside the loops: the call returns the smallest L_p - collapse L0_p, and a NaN
 or infinite position makes the energy or the virial non-finite (a NaN position at an
 isolated node too: x (x) f = NaN * 0).  The caller looks closer only when one of these
 says so, and raises.
 
-Four entry points ``two_pass(dispersive, per_node)``, so that no flag is tested
-inside the loops; each is compiled once (at its first use) for the explicit
+Eight entry points ``two_pass(dispersive, per_node, periodic)``, so that no flag is
+tested inside the loops; each is compiled once (at its first use) for the explicit
 ``SIGNATURE``.  Its read-only input types accept writable arrays too, so read-only
 spring tables and writable positions share one compiled version.  ``two_pass_threaded()``
 runs the same on numba's threads (contiguous spring chunks with private force buffers);
-it is compiled at its first use and is not the default (docs/performance.md).
+it is compiled at its first use, is not the default and has no periodic variant
+(docs/performance.md).  ``evaluate`` fills a ``forces.KernelPass``: the compiled backend.
 """
 import functools
 
@@ -25,28 +28,29 @@ import numba
 import numpy as np
 from numba import types
 
+from .geometry import spring_vector
+
 _F1 = types.Array(types.float64, 1, "C", readonly=True)
 _F2 = types.Array(types.float64, 2, "C", readonly=True)
 _I1 = types.Array(types.int32, 1, "C", readonly=True)
 _W1 = types.Array(types.float64, 1, "C")
 _W2 = types.Array(types.float64, 2, "C")
+_S2 = types.Array(types.int8, 2, "C", readonly=True)
 SIGNATURE = types.UniTuple(types.float64, 3)(
-    _F2, _I1, _I1, _F1, _F1, _F1, types.float64, _F1, _F1, types.float64,  # inputs
+    _F2, _F2, _S2, _I1, _I1, _F1, _F1, _F1, types.float64, _F1, _F1, types.float64,  # inputs
     _W2, _W1, _W1, _W1, _W1, _W2)  # outputs: f_n3, S_p, L_p, J_n, virial_6, node_virial_n6
 
 
 @numba.njit(inline="always")
-def _pass_1(x_n3, a_p, b_p, k_p, L0_p, D, collapse, lo, hi, f_n3, S_p, L_p, J_n, virial_6, node_virial_n6,
-            dispersive, per_node):
+def _pass_1(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, D, collapse, lo, hi, f_n3, S_p, L_p, J_n, virial_6,
+            node_virial_n6, dispersive, per_node, periodic):
     """Springs lo..hi: lengths, the direct forces (D = 0) or J_n; returns (2 E_direct / (1-|D|), gap)."""
     direct = 1.0 - abs(D)
     twice_energy = 0.0
     gap = np.inf
     for p in range(lo, hi):
         a, b = a_p[p], b_p[p]
-        dx = x_n3[b, 0] - x_n3[a, 0]
-        dy = x_n3[b, 1] - x_n3[a, 1]
-        dz = x_n3[b, 2] - x_n3[a, 2]
+        dx, dy, dz = spring_vector(x_n3, a, b, p, shift_p3, cell_33, periodic)
         L = np.sqrt(dx * dx + dy * dy + dz * dz)
         gap = min(gap, L - collapse * L0_p[p])
         L_p[p] = L
@@ -59,13 +63,14 @@ def _pass_1(x_n3, a_p, b_p, k_p, L0_p, D, collapse, lo, hi, f_n3, S_p, L_p, J_n,
             J_n[b] += j
         else:
             S_p[p] = direct * F
-            _add_spring(f_n3, node_virial_n6, virial_6, a, b, direct * F / max(L, 1e-300), dx, dy, dz, per_node)
+            _add_spring(f_n3, node_virial_n6, virial_6, a, b, direct * F / max(L, 1e-300), dx, dy, dz, per_node,
+                        periodic)
     return twice_energy, gap
 
 
 @numba.njit(inline="always")
-def _pass_2(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, share_n, lo, hi, f_n3, S_p, L_p, virial_6, node_virial_n6,
-            per_node):
+def _pass_2(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, inv_L0_p, D, share_n, lo, hi, f_n3, S_p, L_p, virial_6,
+            node_virial_n6, per_node, periodic):
     """Springs lo..hi: redistribute share_n = J_n / b_n over the node's springs."""
     direct = 1.0 - abs(D)
     for p in range(lo, hi):
@@ -73,10 +78,8 @@ def _pass_2(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, share_n, lo, hi, f_n3, S_p, 
         L = L_p[p]
         S = -direct * k_p[p] * (L - L0_p[p]) + (share_n[a] + share_n[b]) * inv_L0_p[p]
         S_p[p] = S
-        dx = x_n3[b, 0] - x_n3[a, 0]
-        dy = x_n3[b, 1] - x_n3[a, 1]
-        dz = x_n3[b, 2] - x_n3[a, 2]
-        _add_spring(f_n3, node_virial_n6, virial_6, a, b, S / max(L, 1e-300), dx, dy, dz, per_node)
+        dx, dy, dz = spring_vector(x_n3, a, b, p, shift_p3, cell_33, periodic)
+        _add_spring(f_n3, node_virial_n6, virial_6, a, b, S / max(L, 1e-300), dx, dy, dz, per_node, periodic)
 
 
 @numba.njit(inline="always")
@@ -87,30 +90,32 @@ def _node_energy(J_n, inv_degree_n, kl2_sum_n, D, share_n, n):
 
 
 @numba.njit(inline="always")
-def _body(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
-          f_n3, S_p, L_p, J_n, virial_6, node_virial_n6, dispersive, per_node):
+def _body(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
+          f_n3, S_p, L_p, J_n, virial_6, node_virial_n6, dispersive, per_node, periodic):
     f_n3[:] = 0.0
     J_n[:] = 0.0
     virial_6[:] = 0.0
     node_virial_n6[:] = 0.0
     P = a_p.size
-    twice_energy, gap = _pass_1(x_n3, a_p, b_p, k_p, L0_p, D, collapse, 0, P, f_n3, S_p, L_p, J_n, virial_6,
-                                node_virial_n6, dispersive, per_node)
+    twice_energy, gap = _pass_1(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, D, collapse, 0, P, f_n3, S_p, L_p,
+                                J_n, virial_6, node_virial_n6, dispersive, per_node, periodic)
     energy = 0.5 * (1.0 - abs(D)) * twice_energy
     if dispersive:
         share_n = np.empty_like(J_n)
         for n in range(J_n.size):
             energy += _node_energy(J_n, inv_degree_n, kl2_sum_n, D, share_n, n)
-        _pass_2(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, share_n, 0, P, f_n3, S_p, L_p, virial_6, node_virial_n6,
-                per_node)
-    probe = 0.0  # NaN if any position is not finite (the virial shows it in the other variant)
+        _pass_2(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, inv_L0_p, D, share_n, 0, P, f_n3, S_p, L_p, virial_6,
+                node_virial_n6, per_node, periodic)
+    probe = 0.0  # NaN if any position is not finite (the node virial shows it in the free variant)
+    if per_node or periodic:
+        for n in range(x_n3.shape[0]):
+            probe += (x_n3[n, 0] + x_n3[n, 1] + x_n3[n, 2]) * 0.0
     if per_node:
         for n in range(node_virial_n6.shape[0]):  # each spring's whole virial went to both nodes: halve
-            probe += (x_n3[n, 0] + x_n3[n, 1] + x_n3[n, 2]) * 0.0
             for c in range(6):
                 node_virial_n6[n, c] *= 0.5
                 virial_6[c] += node_virial_n6[n, c]
-    else:
+    elif not periodic:  # periodic: _add_spring summed the springs' virials
         _node_virial(x_n3, f_n3, virial_6)
     return energy, gap, energy + virial_6.sum() + probe
 
@@ -119,7 +124,7 @@ CHUNKS = 4  # spring chunks of the threaded kernel, each with its own force buff
 
 
 @numba.njit(inline="always")
-def _threaded_body(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
+def _threaded_body(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
                    f_n3, S_p, L_p, J_n, virial_6, dispersive):
     """``_body`` on numba's threads: contiguous spring chunks, one private force (and J)
     buffer per chunk, summed over the chunks node by node (no write conflicts)."""
@@ -131,8 +136,9 @@ def _threaded_body(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum
     twice_t, gap_t = np.empty(T), np.empty(T)
     unused_6, unused_n6 = np.empty(6), np.empty((0, 6))
     for t in numba.prange(T):
-        twice_t[t], gap_t[t] = _pass_1(x_n3, a_p, b_p, k_p, L0_p, D, collapse, bounds[t], bounds[t + 1], f_t[t],
-                                       S_p, L_p, J_t[t], unused_6, unused_n6, dispersive, False)
+        twice_t[t], gap_t[t] = _pass_1(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, D, collapse, bounds[t],
+                                       bounds[t + 1], f_t[t], S_p, L_p, J_t[t], unused_6, unused_n6, dispersive,
+                                       False, False)
     energy = 0.5 * (1.0 - abs(D)) * twice_t.sum()
     if dispersive:
         share_n = np.empty(n_nodes)
@@ -142,8 +148,8 @@ def _threaded_body(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum
             node_energy += _node_energy(J_n, inv_degree_n, kl2_sum_n, D, share_n, n)
         energy += node_energy
         for t in numba.prange(T):
-            _pass_2(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, share_n, bounds[t], bounds[t + 1], f_t[t], S_p, L_p,
-                    unused_6, unused_n6, False)
+            _pass_2(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, inv_L0_p, D, share_n, bounds[t], bounds[t + 1],
+                    f_t[t], S_p, L_p, unused_6, unused_n6, False, False)
     else:
         J_n[:] = 0.0
     for n in numba.prange(n_nodes):
@@ -165,14 +171,22 @@ def scatter_pair(out_n3, a, b, g0, g1, g2):
 
 
 @numba.njit(inline="always")
-def _add_spring(f_n3, node_virial_n6, virial_6, a, b, s, dx, dy, dz, per_node):
-    """Forces -s d at a, +s d at b (s = S / L, d = x_b - x_a); with ``per_node`` the
-    spring's virial to each node (``_body`` halves them)."""
+def _add_spring(f_n3, node_virial_n6, virial_6, a, b, s, dx, dy, dz, per_node, periodic):
+    """Forces -s d at a, +s d at b (s = S / L, d the spring vector); with ``per_node`` the
+    spring's virial to each node (``_body`` halves them), else if ``periodic`` to the total."""
     gx, gy, gz = s * dx, s * dy, s * dz
     scatter_pair(f_n3, a, b, gx, gy, gz)
-    if per_node:
+    if per_node or periodic:
         w0, w1, w2 = -gx * dx, -gy * dy, -gz * dz
         w3, w4, w5 = -gy * dz, -gx * dz, -gx * dy
+    if periodic and not per_node:
+        virial_6[0] += w0
+        virial_6[1] += w1
+        virial_6[2] += w2
+        virial_6[3] += w3
+        virial_6[4] += w4
+        virial_6[5] += w5
+    if per_node:
         for n in (a, b):
             node_virial_n6[n, 0] += w0
             node_virial_n6[n, 1] += w1
@@ -201,32 +215,33 @@ def _node_virial(x_n3, f_n3, virial_6):
     virial_6[0], virial_6[1], virial_6[2], virial_6[3], virial_6[4], virial_6[5] = v0, v1, v2, v3, v4, v5
 
 
-def _entry(dispersive, per_node):
-    """The compiled entry point for one (dispersive, per_node): the flags are constants in it."""
-    def two_pass(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
+def _entry(dispersive, per_node, periodic):
+    """The compiled entry point for one (dispersive, per_node, periodic): the flags are constants in it."""
+    def two_pass(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
                  f_n3, S_p, L_p, J_n, virial_6, node_virial_n6):
-        return _body(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
-                     f_n3, S_p, L_p, J_n, virial_6, node_virial_n6, dispersive, per_node)
-    two_pass.__name__ = two_pass.__qualname__ = f"two_pass_{int(dispersive)}{int(per_node)}"  # cache file name
+        return _body(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
+                     f_n3, S_p, L_p, J_n, virial_6, node_virial_n6, dispersive, per_node, periodic)
+    name = f"two_pass_{int(dispersive)}{int(per_node)}{int(periodic)}"
+    two_pass.__name__ = two_pass.__qualname__ = name  # the cache file's name
     return numba.njit(SIGNATURE, cache=True, error_model="numpy")(two_pass)
 
 
 @functools.cache
-def two_pass(dispersive, per_node):
-    """The entry point for (D != 0, per-node virials), compiled or loaded from the cache at
-    its first use: two_pass(...)(x_n3, ..., node_virial_n6) -> (energy,
-    min_p L_p - collapse L0_p, a finiteness check)."""
-    return _entry(bool(dispersive), bool(per_node))
+def two_pass(dispersive, per_node, periodic=False):
+    """The entry point for (D != 0, per-node virials, periodic cell), compiled or loaded
+    from the cache at its first use: two_pass(...)(x_n3, cell_33, shift_p3, ...,
+    node_virial_n6) -> (energy, min_p L_p - collapse L0_p, a finiteness check)."""
+    return _entry(bool(dispersive), bool(per_node), bool(periodic))
 
 
-def _two_pass_threaded(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
-                       f_n3, S_p, L_p, J_n, virial_6, node_virial_n6):
-    """``two_pass`` on numba's threads, D = 0 or not (no per-node virials: node_virial_n6 is unread)."""
+def _two_pass_threaded(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n,
+                       collapse, f_n3, S_p, L_p, J_n, virial_6, node_virial_n6):
+    """``two_pass`` on numba's threads, D = 0 or not, free bodies only (node_virial_n6 is unread)."""
     if D == 0.0:
-        return _threaded_body(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
-                              f_n3, S_p, L_p, J_n, virial_6, False)
-    return _threaded_body(x_n3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
-                          f_n3, S_p, L_p, J_n, virial_6, True)
+        return _threaded_body(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n,
+                              collapse, f_n3, S_p, L_p, J_n, virial_6, False)
+    return _threaded_body(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n,
+                          collapse, f_n3, S_p, L_p, J_n, virial_6, True)
 
 
 @functools.cache
@@ -234,3 +249,16 @@ def two_pass_threaded():
     """The threaded kernel, compiled (or loaded from the cache) at its first use, not at import:
     parallel code takes about a minute to compile here."""
     return numba.njit(SIGNATURE, cache=True, error_model="numpy", parallel=True)(_two_pass_threaded)
+
+
+_NO_NODES = np.empty((0, 6))
+
+
+def evaluate(x_n3, cell_33, arrays, collapse, out, threaded=False):
+    """The compiled backend of ``forces.KernelPass``: fills ``out``'s arrays, returns
+    (energy, min_p L_p - collapse L0_p, a finiteness check)."""
+    per_node = out.node_virials is not None
+    function = (two_pass_threaded() if threaded and not per_node and not arrays.periodic
+                else two_pass(arrays.D != 0.0, per_node, arrays.periodic))
+    return function(x_n3, cell_33, arrays.shift_p3, *arrays.kernel_inputs, collapse, out.forces, out.S_p, out.L_p,
+                    out.J_n, out.virial, out.node_virials if per_node else _NO_NODES)

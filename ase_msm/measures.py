@@ -11,7 +11,6 @@
 """
 import numpy as np
 
-from .forces import spring_vectors
 
 
 def balance_score(vector_n3, scale_n, inner_n):
@@ -38,7 +37,7 @@ def kl_score(network, springs) -> float:
     check_table(network, springs)
     a_p, b_p = springs.pairs_p2.T
     n = springs.n_nodes
-    d_p3 = spring_vectors(network.positions, springs.pairs_p2)
+    d_p3 = springs.vectors(network.positions, network.cell)
     kd_p3 = springs.stiffness_p[:, None] * d_p3
     kl_p = springs.stiffness_p * np.linalg.norm(d_p3, axis=1)
     sum_n3 = np.stack([np.bincount(a_p, kd_p3[:, c], n) - np.bincount(b_p, kd_p3[:, c], n)

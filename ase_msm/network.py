@@ -67,6 +67,11 @@ class Network:
         return float(degree.mean()) if degree.size else 0.0
 
     @property
+    def cell(self) -> np.ndarray:
+        """The box as an ASE cell (3, 3): the lattice vectors of a periodic network."""
+        return np.diag(self.box)
+
+    @property
     def volume(self) -> float:
         return float(np.prod(self.box))
 

@@ -65,7 +65,8 @@ def curvature_scale(atoms) -> float:
     P_n33 = allowed_projectors(atoms)
     if np.einsum("nii->", P_n33) < 0.5:
         raise ValueError("the constraints leave no coordinate free")
-    return _mean_trace(P_n33, Linearisation(atoms.positions, calc.arrays, S_p, L_p).block_diagonal())
+    return _mean_trace(P_n33, Linearisation(atoms.positions, calc.arrays, S_p, L_p,
+                                                    cell=calc.spring_cell(atoms)).block_diagonal())
 
 
 class MSMNewton(Optimizer):
@@ -142,7 +143,7 @@ class MSMNewton(Optimizer):
         norm = _norm(f_f3)
         if not np.isfinite(norm):
             raise ConvergenceError(f"the forces are not finite at step {self.nsteps}")
-        lin = Linearisation(x_n3, calc.arrays, S_p, L_p, _springs_of(free, calc.arrays))
+        lin = Linearisation(x_n3, calc.arrays, S_p, L_p, _springs_of(free, calc.arrays), calc.spring_cell(atoms))
         if self._held is None or not np.array_equal(self._held, P_n33):
             _check_held(lin, free, P_f33)
             self._held = P_n33

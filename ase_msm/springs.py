@@ -5,6 +5,8 @@ edits one in place (the arrays are read-only).
 """
 import numpy as np
 
+from .geometry import SHIFT_DTYPE, spring_vectors
+
 RULES = ("k", "kL")
 
 
@@ -25,24 +27,52 @@ def _strictly_sorted(pairs):
     return bool(np.all(a < b) and np.all(step))
 
 
-def _check_unique(pairs):
+def _check_unique(pairs, shifts=None):
+    """No two springs join the same nodes (through the same cell shift, a -> b or b -> a)."""
+    flip = pairs[:, 0] > pairs[:, 1]
     key = np.sort(pairs, axis=1)
-    order = np.lexsort((key[:, 1], key[:, 0]))
+    if shifts is not None:  # b -> a through S is a -> b through -S
+        key = np.concatenate([key, np.where(flip[:, None], -shifts, shifts).astype(np.int64)], axis=1)
+    order = np.lexsort(key.T[::-1])
     same = np.all(key[order[1:]] == key[order[:-1]], axis=1)
     if same.any():
         i = _first_bad(same)
         p, q = sorted((int(order[i]), int(order[i + 1])))
-        raise ValueError(f"springs {p} and {q} both join nodes {tuple(key[order[i]].tolist())}")
+        through = "" if shifts is None else f" through the cell shift {tuple(key[order[i], 2:].tolist())}"
+        raise ValueError(f"springs {p} and {q} both join nodes {tuple(key[order[i], :2].tolist())}{through}")
+
+
+def _check_shifts(shifts, n_springs, periodic):
+    """The cell shifts as a read-only int8 (P, 3) array for a periodic table; None for a free one."""
+    if not periodic:
+        if shifts is not None and np.any(np.asarray(shifts) != 0):
+            raise ValueError("shifts are given but periodic=False: a free body's springs cross no cell boundary")
+        return None
+    shifts = np.zeros((n_springs, 3), SHIFT_DTYPE) if shifts is None else np.asarray(shifts)
+    if shifts.shape != (n_springs, 3):
+        raise ValueError(f"shifts must have shape ({n_springs}, 3), got {shifts.shape}")
+    if shifts.size and not np.issubdtype(shifts.dtype, np.integer):
+        raise ValueError(f"shifts must hold integer cell shifts, got dtype {shifts.dtype}")
+    limit = np.iinfo(SHIFT_DTYPE).max
+    bad = np.abs(shifts.astype(np.int64)) > limit
+    if bad.any():
+        p = _first_bad(bad.any(axis=1))
+        raise ValueError(f"spring {p} has the cell shift {tuple(shifts[p].tolist())}; at most {limit} cells")
+    return _frozen(shifts.astype(SHIFT_DTYPE))
 
 
 class SpringTable:
     """Springs p = 0..P-1 between nodes ``pairs_p2[p] = (a, b)``.
 
-    ``stiffness_p`` in eV/Å^2 and ``rest_length_p`` in Å.  Validated on construction;
-    each violation raises ValueError naming the offending spring.
+    ``stiffness_p`` in eV/Å^2 and ``rest_length_p`` in Å.  ``periodic=True``: the springs
+    live in a periodic cell and ``shift_p3`` (int8, default zeros) holds each spring's
+    integer cell shift S_p, so that its vector is x_b - x_a + S_p . cell
+    (``ase_msm.geometry``); a free table has ``shift_p3 = None``.  Validated on
+    construction; each violation raises ValueError naming the offending spring.
     """
 
-    def __init__(self, pairs, stiffness, rest_length, n_nodes: int | None = None):
+    def __init__(self, pairs, stiffness, rest_length, n_nodes: int | None = None, shifts=None,
+                 periodic: bool = False):
         pairs = np.asarray(pairs)
         if pairs.ndim != 2 or pairs.shape[1] != 2:
             raise ValueError(f"pairs must have shape (P, 2), got {pairs.shape}")
@@ -71,8 +101,10 @@ class SpringTable:
             if self_p.any():
                 p = _first_bad(self_p)
                 raise ValueError(f"spring {p} joins node {int(pairs[p, 0])} to itself")
-            if not _strictly_sorted(pairs):  # else no two springs can join the same nodes
-                _check_unique(pairs)
+        shifts = _check_shifts(shifts, n_springs, bool(periodic))
+        if n_springs:
+            if shifts is not None or not _strictly_sorted(pairs):  # else no two springs can join the same nodes
+                _check_unique(pairs, shifts)
             bad_k = ~(np.isfinite(stiffness) & (stiffness >= 0))
             if bad_k.any():
                 p = _first_bad(bad_k)
@@ -84,7 +116,17 @@ class SpringTable:
         self.pairs_p2 = _frozen(pairs)
         self.stiffness_p = _frozen(stiffness)
         self.rest_length_p = _frozen(rest_length)
+        self.shift_p3 = shifts
         self.n_nodes = n_nodes
+
+    @property
+    def periodic(self) -> bool:
+        """True when the springs live in a periodic cell (``shift_p3`` holds their cell shifts)."""
+        return self.shift_p3 is not None
+
+    def vectors(self, positions_n3, cell=None) -> np.ndarray:
+        """The spring vectors at ``positions_n3`` (``geometry.spring_vectors``; ``cell`` for a periodic table)."""
+        return spring_vectors(positions_n3, self.pairs_p2, self.shift_p3, cell)
 
     def __len__(self) -> int:
         return len(self.pairs_p2)
@@ -93,7 +135,7 @@ class SpringTable:
         if not len(self):
             return f"SpringTable(0 springs, {self.n_nodes} nodes)"
         k, L0 = self.stiffness_p, self.rest_length_p
-        return (f"SpringTable({len(self)} springs, {self.n_nodes} nodes, k {k.min():.4g}..{k.max():.4g} eV/Å^2, "
+        return (f"SpringTable({len(self)} {'periodic ' if self.periodic else ''}springs, {self.n_nodes} nodes, k {k.min():.4g}..{k.max():.4g} eV/Å^2, "
                 f"L0 {L0.min():.4g}..{L0.max():.4g} Å)")
 
     @property
@@ -107,7 +149,7 @@ class SpringTable:
             self.pairs_p2,
             self.stiffness_p if stiffness is None else stiffness,
             self.rest_length_p if rest_length is None else rest_length,
-            n_nodes=self.n_nodes,
+            n_nodes=self.n_nodes, shifts=self.shift_p3, periodic=self.periodic,
         )
 
     def with_stiffness(self, material, rule: str = "k", volume: float | None = None, select_p=None) -> "SpringTable":
@@ -133,11 +175,15 @@ class SpringTable:
         return self.replace(stiffness=stiffness)
 
     def save_arrays(self) -> dict:
-        return {"pairs": self.pairs_p2, "stiffness": self.stiffness_p,
-                "rest_length": self.rest_length_p}
+        """The arrays of the table (a periodic one adds its ``shifts``)."""
+        arrays = {"pairs": self.pairs_p2, "stiffness": self.stiffness_p, "rest_length": self.rest_length_p}
+        if self.periodic:
+            arrays["shifts"] = self.shift_p3
+        return arrays
 
     def todict(self) -> dict:
-        """The table as plain arrays plus ``n_nodes``; ``SpringTable.fromdict`` inverts it."""
+        """The table as plain arrays plus ``n_nodes`` (a periodic one adds ``shifts``);
+        ``SpringTable.fromdict`` inverts it."""
         return {**self.save_arrays(), "n_nodes": self.n_nodes}
 
     @classmethod
@@ -147,4 +193,8 @@ class SpringTable:
         if missing:
             raise ValueError(f"a spring table dict needs the keys {sorted(missing)}")
         pairs = np.asarray(dct["pairs"], dtype=np.int64).reshape(-1, 2)
-        return cls(pairs, dct["stiffness"], dct["rest_length"], n_nodes=int(dct["n_nodes"]))
+        shifts = dct.get("shifts")
+        if shifts is not None:
+            shifts = np.asarray(shifts, dtype=np.int64).reshape(-1, 3)
+        return cls(pairs, dct["stiffness"], dct["rest_length"], n_nodes=int(dct["n_nodes"]), shifts=shifts,
+                   periodic=shifts is not None)

@@ -23,7 +23,7 @@ from ase.parallel import world
 from ase.utils import IOContext
 
 from .checks import check_open
-from .forces import SpringArrays, compiled_kernel, spring_vectors, spring_virials
+from .forces import SpringArrays, compiled_kernel, spring_virials
 from .hardy import bond_matrix, default_radius
 from .material import D_RANGE
 from .measures import balance_score, check_table, kl_score
@@ -96,15 +96,15 @@ class Prestrain:
     """
 
     def __init__(self, network, springs, D, eps):
-        self.positions = network.positions
-        d_p3 = spring_vectors(self.positions, springs.pairs_p2)
+        self.positions, self.cell = network.positions, network.cell
+        d_p3 = springs.vectors(self.positions, self.cell)
         self.L_p = np.linalg.norm(d_p3, axis=1)
         self.arrays = SpringArrays(springs, D).replace(rest_length=self.L_p / (1.0 + eps))
         self.u_p3 = d_p3 / self.L_p[:, None]
         self.dL_p = self.L_p - self.arrays.L0_p
 
     def response(self, k_p):
-        f_n3, S_p, *_ = compiled_kernel(self.positions, self.arrays.replace(stiffness=k_p))
+        f_n3, S_p, *_ = compiled_kernel(self.positions, self.arrays.replace(stiffness=k_p), cell=self.cell)
         return f_n3, S_p
 
     def adjoint(self, y_n3, z_p=0.0):
@@ -174,7 +174,7 @@ class ProbeStress:
         self.bonds = bonds
         self.volume, self.sigma0, self.weight = volume, sigma0, weight
         self.Q_p6 = spring_virials(prestrain.positions, prestrain.arrays, np.ones_like(prestrain.L_p),
-                                   prestrain.L_p)
+                                   prestrain.L_p, prestrain.cell)
         self.root_6 = np.sqrt(weight * VOIGT_WEIGHT)
 
     def linear(self, f_n3, S_p):
@@ -543,7 +543,8 @@ def ikl_tune(network, springs, material, *, eps=EPS, clamp=CLAMP, target=TARGET,
     prestrain, balance, keep_c, S0_p, shift = _prestrain(network, springs, material.D, options)
     tuned, kl_report = _kl_stage("kL-tune", springs, prestrain, balance, springs.stiffness_p, kl_options, keep_c,
                                  shift, logfile, callback)
-    bonds = bond_matrix(network.positions[probe_n], network.positions, springs.pairs_p2, radius)
+    bonds = bond_matrix(network.positions[probe_n], network.positions, springs.pairs_p2, radius,
+                        shift_p3=springs.shift_p3, cell=network.cell)
     stress = ProbeStress(prestrain, bonds, 4.0 / 3.0 * np.pi * radius**3, target_stress(material, options.eps),
                          1.0 / np.count_nonzero(probe_n))
     weighted = ForceBalance(prestrain, network.inner, S0_p, force_weight / balance.count)  # a mean over nodes

@@ -177,7 +177,8 @@ def test_one_pass_gives_energy_forces_and_stress(small_random, D):
 
 def test_changes_recompute(small_random):
     """A moved node (even by 1e-12, even in place), a new cell, pbc or numbers, a reset
-    with other springs or another collapse ratio: the next call recomputes."""
+    with other springs or another collapse ratio: the next call recomputes (pbc = True on
+    a free table raises instead of ignoring the boundary)."""
     atoms = free_atoms(small_random, small_random.springs, D=0.3)
     calc = atoms.calc
     f0, s0 = atoms.get_forces(apply_constraint=False), atoms.get_stress()
@@ -189,7 +190,10 @@ def test_changes_recompute(small_random):
     assert np.array_equal(atoms.get_forces(apply_constraint=False), f0)
     atoms.set_cell(atoms.cell * 2.0)
     assert atoms.get_stress() == pytest.approx(s0 / 8.0, rel=1e-12)
-    for change in (lambda: atoms.set_pbc(True), lambda: atoms.numbers.__setitem__(0, 6)):
+    atoms.set_pbc(True)
+    with pytest.raises(ValueError, match=r"atoms.pbc is \[True, True, True\] but the spring table is not periodic"):
+        atoms.get_forces()
+    for change in (lambda: atoms.set_pbc(False), lambda: atoms.numbers.__setitem__(0, 6)):
         change()
         assert calls_during(atoms.get_forces) == 1
         assert calls_during(atoms.get_forces) == 0

@@ -161,7 +161,8 @@ def _mechanics(run, scene, network, springs, material, paths, overwrite, net_key
     if outputs & {"hardy_line", "strain_line"}:
         h = scene.hardy
         points = line_points(network, radius, h.points, h.axis, h.through or None)
-        probes = run.effect("bonds line", lambda: HardyProbes(points, network.positions, springs.pairs_p2, radius),
+        probes = run.effect("bonds line", lambda: HardyProbes(points, network.positions, springs.pairs_p2, radius,
+                                                                        springs.shift_p3, network.cell),
                             key=_key(net_key, h), count="bond_matrix")
 
     def apply_load():
