@@ -200,7 +200,8 @@ def ikl_tune(network, springs, material, *, eps=EPS, clamp=CLAMP, target=TARGET,
     prestrain, balance, keep_c, S0_p, shift = _prestrain(network, springs, material.D, options)
     tuned, kl_report = _kl_stage("kL-tune", springs, prestrain, balance, springs.stiffness_p, kl_options, keep_c,
                                  shift, logfile, callback)
-    bonds = bond_matrix(network.positions[probe_n], network.positions, springs.pairs_p2, radius)
+    bonds = bond_matrix(network.positions[probe_n], network.positions, springs.pairs_p2, radius,
+                        shift_p3=springs.shift_p3, cell=network.cell)
     stress = ProbeStress(prestrain, bonds, 4.0 / 3.0 * np.pi * radius**3, target_stress(material, options.eps),
                          1.0 / np.count_nonzero(probe_n))
     weighted = ForceBalance(prestrain, network.inner, S0_p, force_weight / balance.count)  # a mean over nodes

@@ -39,7 +39,7 @@ and needs the engine to re-evaluate states instead.
 import numba
 import numpy as np
 
-from ..forces import SpringArrays, compiled_kernel, spring_vectors, spring_virials
+from ..forces import SpringArrays, compiled_kernel, spring_virials
 from ..measures import balance_score
 
 EPS = 0.01           # the pre-strain (L - L0) / L0 of Section 5.2
@@ -72,15 +72,15 @@ class Prestrain:
     """
 
     def __init__(self, network, springs, D, eps):
-        self.positions = network.positions
-        d_p3 = spring_vectors(self.positions, springs.pairs_p2)
+        self.positions, self.cell = network.positions, network.cell
+        d_p3 = springs.vectors(self.positions, self.cell)
         self.L_p = np.linalg.norm(d_p3, axis=1)
         self.arrays = SpringArrays(springs, D).replace(rest_length=self.L_p / (1.0 + eps))
         self.u_p3 = d_p3 / self.L_p[:, None]
         self.dL_p = self.L_p - self.arrays.L0_p
 
     def response(self, k_p):
-        f_n3, S_p, *_ = compiled_kernel(self.positions, self.arrays.replace(stiffness=k_p))
+        f_n3, S_p, *_ = compiled_kernel(self.positions, self.arrays.replace(stiffness=k_p), cell=self.cell)
         return f_n3, S_p
 
     def adjoint(self, y_n3, z_p=0.0):
@@ -150,7 +150,7 @@ class ProbeStress:
         self.bonds = bonds
         self.volume, self.sigma0, self.weight = volume, sigma0, weight
         self.Q_p6 = spring_virials(prestrain.positions, prestrain.arrays, np.ones_like(prestrain.L_p),
-                                   prestrain.L_p)
+                                   prestrain.L_p, prestrain.cell)
         self.root_6 = np.sqrt(weight * VOIGT_WEIGHT)
 
     def linear(self, f_n3, S_p):
