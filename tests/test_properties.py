@@ -105,8 +105,9 @@ def test_compiled_matches_reference(net, D):
     ratio_p = np.linalg.norm(x_n3[springs.pairs_p2[:, 1]] - x_n3[springs.pairs_p2[:, 0]], axis=1) / springs.rest_length_p
     assume(np.abs(ratio_p - 0.9).min() > 1e-9)  # no spring exactly at the collapse threshold
     fast, ref = compiled_kernel(x_n3, arrays, 0.9), reference_kernel(x_n3, arrays, 0.9)
+    scale = float(np.max(arrays.k_p * arrays.L0_p)) * 1e-3  # below it, forces are round-off of cancelling springs
     for a, b in zip(fast[:4], ref[:4]):
-        assert np.abs(a - b).max() <= 1e-12 * max(np.abs(b).max(), 1e-300)
+        assert np.abs(a - b).max() <= 1e-12 * max(np.abs(b).max(), scale)
     assert fast[4] == ref[4]
 
 
