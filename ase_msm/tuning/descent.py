@@ -14,10 +14,23 @@ import numpy as np
 
 from .terms import EPS, VOIGT_WEIGHT, _vdot
 
-CLAMP = 0.5          # the largest relative change of any k
+CLAMP = 0.5          # the largest relative change of any k (for D = 0; ``clamp_box``)
 TARGET = 3e-4        # stop when S_kL falls below this ...
 MIN_CHANGE = 2e-3    # ... or when no k changes by more than this fraction in an iteration
+PROGRESS = 0.01      # ... while (kL stages) S_kL falls by less than this fraction per iteration
 METHODS = ("cg", "descent")
+
+
+def clamp_box(k_ref, clamp, D):
+    """The bounds of k: (1 -+ clamp)^(1 / (1 - |D|)) k_ref, i.e. (1 -+ clamp) k_ref for D = 0.
+
+    A spring's direct tension is the share (1 - |D|) of (Eq. 9's mu); the dispersive force
+    on a node is fixed by geometry and the node means <k L0^2>, so the relative changes of k
+    that balance it grow like 1 / (1 - |D|).  The box widens by that factor in ln k (k stays
+    positive): within +-50 % balance is infeasible for nu = 0.4 (docs/tuning.md, "D != 0").
+    """
+    power = 1.0 / (1.0 - abs(D))
+    return (1 - clamp) ** power * k_ref, (1 + clamp) ** power * k_ref
 
 
 @dataclass
@@ -39,7 +52,7 @@ def _dot(xs, ys):
 class _Descent:
     """Projected descent with exact line search on Phi = 0.5 sum |r_term(k)|^2.
 
-    Variables s = k / k_ref - 1 in [-clamp, clamp]; springs at a bound that the
+    Variables s = k / k_ref - 1 within ``clamp_box``; springs at a bound that the
     gradient pushes outwards are held.  ``method='cg'``: Polak-Ribiere conjugate
     directions; ``'descent'``: plain steepest descent (the paper's overdamped
     relaxation).  With ``keep_c`` (L_p^2 on bulk springs) directions keep sum c k fixed
@@ -51,7 +64,7 @@ class _Descent:
     def __init__(self, prestrain, terms, k_ref, options, keep_c=None, monitor=None):
         self.prestrain, self.terms, self.k_ref, self.options = prestrain, terms, k_ref, options
         self.keep_c, self.monitor = keep_c, monitor
-        self.lo, self.hi = (1 - options.clamp) * k_ref, (1 + options.clamp) * k_ref
+        self.lo, self.hi = clamp_box(k_ref, options.clamp, prestrain.arrays.D)
         self.previous = None  # (projected gradient, direction) of the last step
 
     def state(self, k_p, f_n3=None, S_p=None):
@@ -134,7 +147,7 @@ class _PaperStep:
 
     def __init__(self, full, kl, stress, probe_n, step):
         self.full, self.kl, self.stress = full, kl, stress
-        self.k_ref = full.k_ref
+        self.k_ref, self.lo, self.hi = full.k_ref, full.lo, full.hi
         arrays, prestrain = full.prestrain.arrays, full.prestrain
         index_n = np.full(arrays.n_nodes, -1)
         index_n[probe_n] = np.arange(np.count_nonzero(probe_n))

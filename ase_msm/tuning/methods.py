@@ -22,7 +22,7 @@ from ..hardy import bond_matrix, default_radius
 from ..material import D_RANGE
 from ..measures import check_table, kl_score
 from ..network import inner_mask
-from .descent import CLAMP, MIN_CHANGE, TARGET, Options, _Descent, _is_number, _PaperStep
+from .descent import CLAMP, MIN_CHANGE, PROGRESS, TARGET, Options, _Descent, _is_number, _PaperStep
 from .terms import EPS, ForceBalance, Prestrain, ProbeStress, _vdot, target_stress
 
 UPDATES = ("gradient", "paper")
@@ -37,7 +37,8 @@ class TuningReport:
     ``stress_error``: per iteration, for kL-tune the relative change of the bulk mean
     virial stress under the pre-strain (0 with ``keep_modulus``); for ikL-tune the RMS
     over the probes of |sigma_err|_F / sigma0 (Eq. 21), NaN inside its closing kL stage.
-    ``stop_reason``: 'target', 'slow' (max relative change < min_change, or no step
+    ``stop_reason``: 'target', 'slow' (max relative change < min_change, in a kL stage
+    only while S_kL also falls by less than ``PROGRESS`` per iteration; or no step
     lowers the objective), 'max_iter' or 'closed form'.  ``clamped``: springs at the
     clamp.  ``stages``: earlier stages (ikL-tune: its first kL-tune).
     """
@@ -94,7 +95,8 @@ def _run(name, springs, descent, k_start, options, score, error, logfile, callba
             if stop_on_target and report.s_kl[-1] < options.target:
                 report.stop_reason = "target"
                 break
-            if change < options.min_change:
+            progressing = stop_on_target and iteration and report.s_kl[-1] < (1 - PROGRESS) * report.s_kl[-2]
+            if change < options.min_change and not progressing:
                 report.stop_reason = "slow"
                 break
             if iteration == options.max_iter:
@@ -109,7 +111,8 @@ def _run(name, springs, descent, k_start, options, score, error, logfile, callba
             report.iterations = iteration + 1
             if callback is not None:
                 callback(first + iteration + 1, springs.replace(stiffness=state.k_p))
-    report.clamped = int(np.count_nonzero(np.abs(state.k_p / descent.k_ref - 1) >= options.clamp * (1 - 1e-12)))
+    tol_p = options.clamp * 1e-12 * descent.k_ref
+    report.clamped = int(np.count_nonzero((state.k_p <= descent.lo + tol_p) | (state.k_p >= descent.hi - tol_p)))
     report.seconds = time.perf_counter() - t0
     return springs.replace(stiffness=state.k_p), report
 
@@ -120,11 +123,23 @@ def _prestrain(network, springs, D, options):
     prestrain = Prestrain(network, springs, D, options.eps)
     S0_p = prestrain.response(np.asarray(springs.stiffness_p))[1]
     bulk_p = network.bulk_springs()
-    keep_c = prestrain.L_p**2 * bulk_p if options.keep_modulus else None
     lever_p = prestrain.L_p * bulk_p
+    keep_c = _stress_weights(prestrain, lever_p) if options.keep_modulus else None
     trace0 = _vdot(S0_p, lever_p)
     shift = lambda state: _vdot(state.S_p, lever_p) / trace0 - 1.0  # noqa: E731
     return prestrain, ForceBalance(prestrain, network.inner, S0_p), keep_c, S0_p, shift
+
+
+def _stress_weights(prestrain, lever_p):
+    """c with c . k proportional to the bulk virial trace -sum_bulk S_p L_p of the pre-strain.
+
+    D = 0: S_p = -k_p dL_p with dL_p L_p = eps L_p^2 / (1 + eps), so c = L_p^2 on bulk springs
+    (Eq. 15's weights).  D != 0: the dispersive tensions of a spring's neighbours enter too,
+    c = -T^T lever (``Prestrain.adjoint``), so keeping sum c k keeps the pre-strain's bulk stress.
+    """
+    if prestrain.arrays.D == 0.0:
+        return prestrain.L_p * lever_p
+    return -prestrain.adjoint(np.zeros_like(prestrain.positions), lever_p)
 
 
 def _kl_stage(name, springs, prestrain, balance, k_start, options, keep_c, error, logfile, callback, first=0):
@@ -144,12 +159,13 @@ def kl_tune(network, springs, material=None, *, D=None, eps=EPS, clamp=CLAMP, ta
     start; f_n from ``forces.compiled_kernel`` with the dispersion of ``material`` or
     ``D``, default 0).  Its gradient over k_p (D = 0) is (L - L0) (r_a - r_b) . u_p,
     r = f / w^2 on p's inner end nodes, u_p from a to b: a spring that pulls its inner
-    end too hard softens.  Each k stays within (1 +- clamp) of its
-    start value; each iteration lowers S_kL; the loop stops at S_kL < ``target`` or when
-    no k changes by more than ``min_change`` of its start value.  ``method``: 'cg'
+    end too hard softens.  Each k stays within (1 +- clamp)^(1 / (1 - |D|)) of its
+    start value (``descent.clamp_box``); each iteration lowers S_kL; the loop stops at
+    S_kL < ``target`` or when no k changes by more than ``min_change`` of its start value
+    while S_kL falls by less than ``PROGRESS``.  ``method``: 'cg'
     (default) or 'descent' (plain steepest descent, 2-3x more iterations).
-    ``keep_modulus``: hold sum k L^2 over the bulk springs (Eq. 15) fixed; without it
-    the bulk modulus drops by ~7 % (docs/tuning.md).  ``callback(iteration, springs)``
+    ``keep_modulus``: hold the pre-strain's bulk virial stress fixed (D = 0: sum k L^2
+    over the bulk springs, Eq. 15); without it the bulk modulus drops by ~7 % (docs/tuning.md).  ``callback(iteration, springs)``
     sees each new table; ``logfile``: ASE-style ('-' stdout, None silent, path or file).
     Returns (new SpringTable with the original rest lengths, TuningReport).
     """

@@ -1,0 +1,94 @@
+"""Tuning with D != 0 (Section 5 across nu): kL-tune and ikL-tune reach their target on both sides of D = 0."""
+import numpy as np
+import pytest
+
+from ase_msm import Material, random_network, tuning
+from ase_msm.measures import balance_score
+from ase_msm.tuning.descent import clamp_box
+
+NUS = (0.45, 0.4, -0.5, -0.9)  # D = 0.828, 0.643, -0.474, -0.496
+
+
+@pytest.fixture(scope="module")
+def cube6():
+    """A 6^3 random network (1612 nodes, 487 inner)."""
+    return random_network(box=(6.0, 6.0, 6.0), seed=1)
+
+
+def kernel_score(network, springs, D):
+    """S_kL from the kernel's own forces and tensions under the 1 % pre-strain."""
+    prestrain = tuning.Prestrain(network, springs, D, tuning.EPS)
+    f_n3, S_p = prestrain.response(np.asarray(springs.stiffness_p))
+    balance = tuning.ForceBalance(prestrain, network.inner, S_p)
+    return balance_score(f_n3, balance.scale(S_p), network.inner)
+
+
+def bulk_trace(network, springs, D):
+    """-sum S_p L_p over the bulk springs under the pre-strain: the bulk virial stress times V."""
+    prestrain = tuning.Prestrain(network, springs, D, tuning.EPS)
+    S_p = prestrain.response(np.asarray(springs.stiffness_p))[1]
+    return -float(np.sum(S_p * prestrain.L_p * network.bulk_springs()))
+
+
+@pytest.mark.parametrize("nu", NUS)
+def test_kl_tune_reaches_the_target_for_dispersive_materials(cube6, nu):
+    """The stop is 'target', the reported S_kL is the returned table's (recomputed from the
+    kernel), every k lies in the widened box, and keep_modulus held the bulk virial stress."""
+    material = Material(K=100.0, nu=nu)
+    start, _ = tuning.kl_const(cube6, material)
+    springs, report = tuning.kl_tune(cube6, start, material)
+    assert report.stop_reason == "target"
+    score = kernel_score(cube6, springs, material.D)
+    assert score == pytest.approx(report.s_kl[-1], rel=1e-9) and score < tuning.TARGET
+    assert np.all(np.diff(report.s_kl) < 0)
+    lo, hi = clamp_box(np.asarray(start.stiffness_p), tuning.CLAMP, material.D)
+    assert np.all((springs.stiffness_p >= lo * (1 - 1e-12)) & (springs.stiffness_p <= hi * (1 + 1e-12)))
+    assert bulk_trace(cube6, springs, material.D) == pytest.approx(bulk_trace(cube6, start, material.D), rel=1e-10)
+
+
+def test_the_plus_minus_half_clamp_stalls_for_large_D_and_the_widened_box_does_not(cube6):
+    """nu = 0.4 with k >= k_start / 2 (as the +-50 % box before): S_kL stalls far above the
+    target with thousands of springs at the bounds; the box of ``clamp_box`` reaches it."""
+    material = Material(K=100.0, nu=0.4)
+    start, _ = tuning.kl_const(cube6, material)
+    tight = 1.0 - 0.5 ** (1.0 - abs(material.D))  # (1 - tight)^(1 / (1 - |D|)) = 0.5: k in [0.5, 1.74] k_start
+    _, stalled = tuning.kl_tune(cube6, start, material, clamp=tight, max_iter=60)
+    assert stalled.s_kl[-1] > 10 * tuning.TARGET and stalled.clamped > 1000
+    _, report = tuning.kl_tune(cube6, start, material)
+    assert report.stop_reason == "target" and report.iterations < 60
+
+
+def test_clamp_box_is_the_plain_clamp_for_D_zero():
+    k = np.array([1.0, 2.5, 0.3])
+    lo, hi = clamp_box(k, 0.5, 0.0)
+    assert np.array_equal(lo, 0.5 * k) and np.array_equal(hi, 1.5 * k)
+    lo, hi = clamp_box(k, 0.5, 0.8)
+    assert np.allclose(lo, 0.5**5 * k, rtol=1e-12) and np.allclose(hi, 1.5**5 * k, rtol=1e-12)
+    lo, hi = clamp_box(k, 0.5, -0.5)
+    assert np.allclose(lo / k, 0.25, rtol=1e-12) and np.allclose(hi / k, 2.25, rtol=1e-12)
+
+
+def test_a_small_step_that_still_lowers_the_score_is_not_slow(cube6):
+    """D = -0.474: late iterations change no k by min_change (0.2 %) yet cut S_kL by > 1 %
+    each; the old 'slow' rule stopped at the first of them, the progress rule goes on."""
+    material = Material(K=100.0, nu=-0.5)
+    start, _ = tuning.kl_const(cube6, material)
+    k_n = [np.asarray(start.stiffness_p)]
+    _, report = tuning.kl_tune(cube6, start, material, callback=lambda i, t: k_n.append(np.array(t.stiffness_p)))
+    change = np.max(np.abs(np.diff(k_n, axis=0)) / k_n[0], axis=1)
+    falls = np.array(report.s_kl[1:]) / np.array(report.s_kl[:-1])
+    small = np.flatnonzero(change < tuning.MIN_CHANGE)
+    assert report.stop_reason == "target" and small.size and small[0] < len(change) - 1
+    assert np.all(falls[small] < 1 - tuning.descent.PROGRESS)
+    assert report.s_kl[small[0] + 1] > tuning.TARGET  # where the old rule would have stopped
+
+
+@pytest.mark.parametrize("nu", (0.4, -0.9))
+def test_ikl_tune_reaches_the_target_for_dispersive_materials(cube6, nu):
+    material = Material(K=100.0, nu=nu)
+    start, _ = tuning.kl_const(cube6, material)
+    springs, report = tuning.ikl_tune(cube6, start, material, max_iter=5)
+    assert report.stop_reason == "target" and report.stages[0].stop_reason == "target"
+    assert kernel_score(cube6, springs, material.D) == pytest.approx(report.s_kl[-1], rel=1e-9)
+    assert report.s_kl[-1] < tuning.TARGET
+    assert min(e for e in report.stress_error if np.isfinite(e)) < report.stress_error[0]
