@@ -65,6 +65,7 @@ class MSMCalculator(Calculator):
     discard_results_on_any_change = True
     nolabel = True
     _pass = None  # the last KernelPass, valid for self.atoms
+    _springs_wanted = False  # the next pass stores S_p and L_p (kernel_pass(springs=True))
     threaded = False  # True: forces on numba's threads (benchmarks/peers.py --threads; docs/performance.md)
 
     def __init__(self, springs: "SpringTable | dict", material: "Material | dict | None" = None,
@@ -211,7 +212,7 @@ class MSMCalculator(Calculator):
         if len(self.atoms) != self.springs.n_nodes:
             raise ValueError(f"atoms has {len(self.atoms)} nodes but the spring table is for {self.springs.n_nodes}")
         last = KernelPass(self.atoms.positions, self.arrays, self.min_length_ratio, node_virials, self.threaded,
-                          self.spring_cell(self.atoms))
+                          self.spring_cell(self.atoms), self._springs_wanted)
         last.check_finite()
         if last.n_collapsed:
             L_p = last.L_p
@@ -234,14 +235,19 @@ class MSMCalculator(Calculator):
                              "cell boundary); build a periodic network (pbc=True) or set atoms.pbc = False")
         return None
 
-    def kernel_pass(self, atoms) -> KernelPass:
-        """The compiled pass at ``atoms`` (forces, S_p, L_p, J_n, ...), computed once per state."""
-        self.get_property("forces", atoms)
+    def kernel_pass(self, atoms, springs: bool = False) -> KernelPass:
+        """The compiled pass at ``atoms`` (forces, S_p, L_p, J_n, ...), computed once per state;
+        ``springs``: with S_p and L_p in the same pass if it runs now (forces alone skip them)."""
+        self._springs_wanted = springs
+        try:
+            self.get_property("forces", atoms)
+        finally:
+            self._springs_wanted = False
         return self._pass
 
     def spring_tensions(self, atoms) -> tuple[np.ndarray, np.ndarray]:
         """Scalar spring forces S_p and lengths L_p at ``atoms`` (negative S: the spring pulls)."""
-        last = self.kernel_pass(atoms)
+        last = self.kernel_pass(atoms, springs=True)
         return last.S_p, last.L_p
 
     def region_stress(self, atoms, select_p, volume: float) -> np.ndarray:

@@ -116,30 +116,55 @@ class KernelPass:
     """One evaluation at ``positions_n3`` (and ``cell``, for a periodic table): forces f_n3,
     tensions S_p, lengths L_p, node sums J_n, the energy, the virial (Voigt, eV), per-node
     virials (or None), and the counts of collapsed springs and of non-finite lengths.
+    ``springs=False``: the loops skip writing S_p and L_p (the forces-only path of the
+    calculator); reading ``S_p`` or ``L_p`` later runs the pass once more with them.
     ``threaded``: on numba's threads (``numba.set_num_threads``); not with ``node_virials``
     or periodic tables (the serial loops run then)."""
 
     calls = 0  # evaluations so far, all instances (tests count skipped work with it)
 
-    def __init__(self, positions_n3, arrays, collapse=0.0, node_virials=False, threaded=False, cell=None):
-        KernelPass.calls += 1
-        cell_33 = check_cell(cell, arrays.periodic)
-        self.arrays, self.collapse = arrays, float(collapse)
+    def __init__(self, positions_n3, arrays, collapse=0.0, node_virials=False, threaded=False, cell=None,
+                 springs=True):
+        self.cell_33 = check_cell(cell, arrays.periodic)
+        self.arrays, self.collapse, self.threaded = arrays, float(collapse), threaded
         x_n3 = np.ascontiguousarray(positions_n3, dtype=np.float64)
         if x_n3.shape != (arrays.n_nodes, 3):
             raise ValueError(f"positions have shape {x_n3.shape}; the spring table is for ({arrays.n_nodes}, 3)")
         n, P = arrays.n_nodes, arrays.a_p.size
         self.positions = x_n3
-        self.forces, self.S_p, self.L_p, self.J_n = np.empty((n, 3)), np.empty(P), np.empty(P), np.empty(n)
+        # np.empty maps no memory until written: the unwritten S_p, L_p of springs=False cost nothing
+        self.forces, self._S_p, self._L_p, self.J_n = np.empty((n, 3)), np.empty(P), np.empty(P), np.empty(n)
         self.virial = np.empty(6)
         self.node_virials = np.empty((n, 6)) if node_virials else None
-        self.energy, gap, check = arrays.evaluate(x_n3, cell_33, arrays, self.collapse, self, threaded)
+        gap, check = self._run(springs)
         self.n_collapsed = self.n_bad = 0
         if not (gap > 0.0 and math.isfinite(check)):  # look closer
             finite_p = np.isfinite(self.L_p)
             self.n_collapsed = int(np.count_nonzero(finite_p & (self.L_p <= self.collapse * arrays.L0_p)))
             self.n_bad = int(np.count_nonzero(~finite_p)) + int(not np.isfinite(x_n3).all())
             self.n_bad += int(not self.n_bad and not math.isfinite(check))  # finite lengths, overflowing sums
+
+    def _run(self, springs):
+        KernelPass.calls += 1
+        self.has_springs = bool(springs)
+        outputs = self.forces, self._S_p, self._L_p, self.J_n, self.virial, self.node_virials
+        self.energy, gap, check = self.arrays.evaluate(self.positions, self.cell_33, self.arrays, self.collapse,
+                                                       outputs, springs, self.threaded)
+        return gap, check
+
+    @property
+    def S_p(self) -> np.ndarray:
+        """The spring tensions (computed now if the pass ran without them)."""
+        if not self.has_springs:
+            self._run(True)
+        return self._S_p
+
+    @property
+    def L_p(self) -> np.ndarray:
+        """The spring lengths (computed now if the pass ran without them)."""
+        if not self.has_springs:
+            self._run(True)
+        return self._L_p
 
     def check_finite(self):
         """ValueError naming the first non-finite position (or overflowing spring), if any."""

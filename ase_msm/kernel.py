@@ -14,8 +14,8 @@ or infinite position makes the energy or the virial non-finite (a NaN position a
 isolated node too: x (x) f = NaN * 0).  The caller looks closer only when one of these
 says so, and raises.
 
-Eight entry points ``two_pass(dispersive, per_node, periodic)``, so that no flag is
-tested inside the loops; each is compiled once (at its first use) for the explicit
+Sixteen entry points ``two_pass(dispersive, per_node, periodic, store)``, so that no
+flag is tested inside the loops (``store``: write S_p and L_p too); each is compiled once (at its first use) for the explicit
 ``SIGNATURE``.  Its read-only input types accept writable arrays too, so read-only
 spring tables and writable positions share one compiled version.  ``two_pass_threaded()``
 runs the same on numba's threads (contiguous spring chunks with private force buffers);
@@ -43,7 +43,7 @@ SIGNATURE = types.UniTuple(types.float64, 3)(
 
 @numba.njit(inline="always")
 def _pass_1(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, D, collapse, lo, hi, f_n3, S_p, L_p, J_n, virial_6,
-            node_virial_n6, dispersive, per_node, periodic):
+            node_virial_n6, dispersive, per_node, periodic, store):
     """Springs lo..hi: lengths, the direct forces (D = 0) or J_n; returns (2 E_direct / (1-|D|), gap)."""
     direct = 1.0 - abs(D)
     twice_energy = 0.0
@@ -53,7 +53,8 @@ def _pass_1(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, D, collapse, lo, hi, f
         dx, dy, dz = spring_vector(x_n3, a, b, p, shift_p3, cell_33, periodic)
         L = np.sqrt(dx * dx + dy * dy + dz * dz)
         gap = min(gap, L - collapse * L0_p[p])
-        L_p[p] = L
+        if store:
+            L_p[p] = L
         dL = L - L0_p[p]
         F = -k_p[p] * dL
         twice_energy -= F * dL
@@ -62,23 +63,25 @@ def _pass_1(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, D, collapse, lo, hi, f
             J_n[a] += j
             J_n[b] += j
         else:
-            S_p[p] = direct * F
+            if store:
+                S_p[p] = direct * F
             _add_spring(f_n3, node_virial_n6, virial_6, a, b, direct * F / max(L, 1e-300), dx, dy, dz, per_node,
                         periodic)
     return twice_energy, gap
 
 
 @numba.njit(inline="always")
-def _pass_2(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, inv_L0_p, D, share_n, lo, hi, f_n3, S_p, L_p, virial_6,
-            node_virial_n6, per_node, periodic):
+def _pass_2(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, inv_L0_p, D, share_n, lo, hi, f_n3, S_p, virial_6,
+            node_virial_n6, per_node, periodic, store):
     """Springs lo..hi: redistribute share_n = J_n / b_n over the node's springs."""
     direct = 1.0 - abs(D)
     for p in range(lo, hi):
         a, b = a_p[p], b_p[p]
-        L = L_p[p]
-        S = -direct * k_p[p] * (L - L0_p[p]) + (share_n[a] + share_n[b]) * inv_L0_p[p]
-        S_p[p] = S
         dx, dy, dz = spring_vector(x_n3, a, b, p, shift_p3, cell_33, periodic)
+        L = np.sqrt(dx * dx + dy * dy + dz * dz)  # again: cheaper than storing and reading L_p
+        S = -direct * k_p[p] * (L - L0_p[p]) + (share_n[a] + share_n[b]) * inv_L0_p[p]
+        if store:
+            S_p[p] = S
         _add_spring(f_n3, node_virial_n6, virial_6, a, b, S / max(L, 1e-300), dx, dy, dz, per_node, periodic)
 
 
@@ -91,21 +94,21 @@ def _node_energy(J_n, inv_degree_n, kl2_sum_n, D, share_n, n):
 
 @numba.njit(inline="always")
 def _body(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
-          f_n3, S_p, L_p, J_n, virial_6, node_virial_n6, dispersive, per_node, periodic):
+          f_n3, S_p, L_p, J_n, virial_6, node_virial_n6, dispersive, per_node, periodic, store):
     f_n3[:] = 0.0
     J_n[:] = 0.0
     virial_6[:] = 0.0
     node_virial_n6[:] = 0.0
     P = a_p.size
     twice_energy, gap = _pass_1(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, D, collapse, 0, P, f_n3, S_p, L_p,
-                                J_n, virial_6, node_virial_n6, dispersive, per_node, periodic)
+                                J_n, virial_6, node_virial_n6, dispersive, per_node, periodic, store)
     energy = 0.5 * (1.0 - abs(D)) * twice_energy
     if dispersive:
         share_n = np.empty_like(J_n)
         for n in range(J_n.size):
             energy += _node_energy(J_n, inv_degree_n, kl2_sum_n, D, share_n, n)
-        _pass_2(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, inv_L0_p, D, share_n, 0, P, f_n3, S_p, L_p, virial_6,
-                node_virial_n6, per_node, periodic)
+        _pass_2(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, inv_L0_p, D, share_n, 0, P, f_n3, S_p, virial_6,
+                node_virial_n6, per_node, periodic, store)
     probe = 0.0  # NaN if any position is not finite (the node virial shows it in the free variant)
     if per_node or periodic:
         for n in range(x_n3.shape[0]):
@@ -138,7 +141,7 @@ def _threaded_body(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, inv_L0_p, D, in
     for t in numba.prange(T):
         twice_t[t], gap_t[t] = _pass_1(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, D, collapse, bounds[t],
                                        bounds[t + 1], f_t[t], S_p, L_p, J_t[t], unused_6, unused_n6, dispersive,
-                                       False, False)
+                                       False, False, True)
     energy = 0.5 * (1.0 - abs(D)) * twice_t.sum()
     if dispersive:
         share_n = np.empty(n_nodes)
@@ -149,7 +152,7 @@ def _threaded_body(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, inv_L0_p, D, in
         energy += node_energy
         for t in numba.prange(T):
             _pass_2(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, inv_L0_p, D, share_n, bounds[t], bounds[t + 1],
-                    f_t[t], S_p, L_p, unused_6, unused_n6, False, False)
+                    f_t[t], S_p, unused_6, unused_n6, False, False, True)
     else:
         J_n[:] = 0.0
     for n in numba.prange(n_nodes):
@@ -215,23 +218,25 @@ def _node_virial(x_n3, f_n3, virial_6):
     virial_6[0], virial_6[1], virial_6[2], virial_6[3], virial_6[4], virial_6[5] = v0, v1, v2, v3, v4, v5
 
 
-def _entry(dispersive, per_node, periodic):
-    """The compiled entry point for one (dispersive, per_node, periodic): the flags are constants in it."""
+def _entry(dispersive, per_node, periodic, store):
+    """The compiled entry point for one (dispersive, per_node, periodic, store): the flags are constants in it."""
     def two_pass(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
                  f_n3, S_p, L_p, J_n, virial_6, node_virial_n6):
         return _body(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n, collapse,
-                     f_n3, S_p, L_p, J_n, virial_6, node_virial_n6, dispersive, per_node, periodic)
-    name = f"two_pass_{int(dispersive)}{int(per_node)}{int(periodic)}"
+                     f_n3, S_p, L_p, J_n, virial_6, node_virial_n6, dispersive, per_node, periodic, store)
+    name = f"two_pass_{int(dispersive)}{int(per_node)}{int(periodic)}{int(store)}"
     two_pass.__name__ = two_pass.__qualname__ = name  # the cache file's name
     return numba.njit(SIGNATURE, cache=True, error_model="numpy")(two_pass)
 
 
 @functools.cache
-def two_pass(dispersive, per_node, periodic=False):
-    """The entry point for (D != 0, per-node virials, periodic cell), compiled or loaded
-    from the cache at its first use: two_pass(...)(x_n3, cell_33, shift_p3, ...,
-    node_virial_n6) -> (energy, min_p L_p - collapse L0_p, a finiteness check)."""
-    return _entry(bool(dispersive), bool(per_node), bool(periodic))
+def two_pass(dispersive, per_node, periodic=False, store=True):
+    """The entry point for (D != 0, per-node virials, periodic cell, store S_p and L_p),
+    compiled or loaded from the cache at its first use: two_pass(...)(x_n3, cell_33,
+    shift_p3, ..., node_virial_n6) -> (energy, min_p L_p - collapse L0_p, a finiteness
+    check).  Without ``store`` the loops leave S_p and L_p unwritten (less memory traffic:
+    about 1.5x faster for D = 0 at 1.4M springs)."""
+    return _entry(bool(dispersive), bool(per_node), bool(periodic), bool(store))
 
 
 def _two_pass_threaded(x_n3, cell_33, shift_p3, a_p, b_p, k_p, L0_p, inv_L0_p, D, inv_degree_n, kl2_sum_n,
@@ -254,11 +259,13 @@ def two_pass_threaded():
 _NO_NODES = np.empty((0, 6))
 
 
-def evaluate(x_n3, cell_33, arrays, collapse, out, threaded=False):
-    """The compiled backend of ``forces.KernelPass``: fills ``out``'s arrays, returns
-    (energy, min_p L_p - collapse L0_p, a finiteness check)."""
-    per_node = out.node_virials is not None
+def evaluate(x_n3, cell_33, arrays, collapse, outputs, store=True, threaded=False):
+    """The compiled backend of ``forces.KernelPass``: fills ``outputs`` (f_n3, S_p, L_p, J_n,
+    virial_6, node_virial_n6 or None; S_p and L_p only with ``store``), returns (energy,
+    min_p L_p - collapse L0_p, a finiteness check)."""
+    f_n3, S_p, L_p, J_n, virial_6, node_virial_n6 = outputs
+    per_node = node_virial_n6 is not None
     function = (two_pass_threaded() if threaded and not per_node and not arrays.periodic
-                else two_pass(arrays.D != 0.0, per_node, arrays.periodic))
-    return function(x_n3, cell_33, arrays.shift_p3, *arrays.kernel_inputs, collapse, out.forces, out.S_p, out.L_p,
-                    out.J_n, out.virial, out.node_virials if per_node else _NO_NODES)
+                else two_pass(arrays.D != 0.0, per_node, arrays.periodic, store))
+    return function(x_n3, cell_33, arrays.shift_p3, *arrays.kernel_inputs, collapse, f_n3, S_p, L_p, J_n, virial_6,
+                    node_virial_n6 if per_node else _NO_NODES)

@@ -6,7 +6,9 @@ by 1 %, non-inner nodes held.  LAMMPS (the `lammps` wheel, serial): bond_style h
 one bond type per spring, atoms in the network's order (see lammps_setup.py).
 
 Force rows, interleaved in one process, best of ``--repeat`` batches of ~0.2 s each:
-  kernel D=0 / D=0.3   ase_msm.forces.KernelPass (forces, energy, virial in one call)
+  kernel D=0 / D=0.3   ase_msm.forces.KernelPass (forces, energy, virial in one call), as the
+                       calculator runs it for forces (springs=False); "with S_p, L_p" also
+                       writes the spring tensions and lengths (the pass spring_tensions() runs)
   get_forces           atoms.get_forces() after moving one node (ASE's change detection,
                        the copy, FixAtoms included); likewise get_stress(), get_forces()
                        then get_stress() (one kernel call), and get_stresses()
@@ -84,8 +86,10 @@ class Body:
 
     def force_rows(self):
         """{row: best seconds per evaluation}, the rows interleaved."""
-        rows = {"kernel D=0": lambda: KernelPass(self.x_n3, self.arrays[0.0]),
-                "kernel D=0.3": lambda: KernelPass(self.x_n3, self.arrays[0.3]),
+        rows = {"kernel D=0": lambda: KernelPass(self.x_n3, self.arrays[0.0], springs=False),
+                "kernel D=0.3": lambda: KernelPass(self.x_n3, self.arrays[0.3], springs=False),
+                "kernel D=0 with S_p, L_p": lambda: KernelPass(self.x_n3, self.arrays[0.0]),
+                "kernel D=0.3 with S_p, L_p": lambda: KernelPass(self.x_n3, self.arrays[0.3]),
                 "atoms.get_forces() D=0": self.get_forces,
                 "atoms.get_stress() D=0": lambda: self.get_forces("get_stress"),
                 "get_forces() + get_stress() D=0": lambda: (self.get_forces(), self.atoms.get_stress()),

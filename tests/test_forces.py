@@ -248,3 +248,29 @@ def test_float32_positions_are_promoted(small_random):
     f32 = compiled_kernel(atoms.positions.astype(np.float32), arrays)[0]
     assert f32.dtype == np.float64
     assert np.abs(f32 - f64).max() < 1e-4 * np.abs(f64).max()
+
+
+@pytest.mark.parametrize("D", [0.0, 0.3])
+def test_forces_only_pass_fills_tensions_on_demand(small_random, D):
+    """springs=False skips S_p and L_p but gives the same forces, energy and virial; reading
+    S_p runs exactly one more pass, which gives the tensions of the full pass."""
+    arrays = SpringArrays(small_random.springs, D)
+    x = jiggle(small_random.positions * 1.01, 0.02)
+    full = KernelPass(x, arrays)
+    lean = KernelPass(x, arrays, springs=False)
+    assert np.array_equal(lean.forces, full.forces) and np.array_equal(lean.virial, full.virial)
+    assert lean.energy == full.energy
+    assert calls_during(lambda: lean.S_p) == 1
+    assert calls_during(lambda: (lean.S_p, lean.L_p)) == 0
+    assert np.array_equal(lean.S_p, full.S_p) and np.array_equal(lean.L_p, full.L_p)
+
+
+def test_calculator_runs_forces_only_until_tensions_are_asked(small_random):
+    atoms = free_atoms(small_random, small_random.springs, D=0.3)
+    calc = atoms.calc
+    assert calls_during(lambda: (atoms.get_forces(), atoms.get_stress())) == 1
+    assert not calc.kernel_pass(atoms).has_springs  # the forces-only pass
+    assert calls_during(lambda: calc.spring_tensions(atoms)) == 1  # S_p, L_p now
+    assert calls_during(lambda: (calc.spring_tensions(atoms), atoms.get_forces())) == 0
+    atoms.positions[0, 0] += 1e-3
+    assert calls_during(lambda: (calc.spring_tensions(atoms), atoms.get_forces())) == 1  # one pass with both
