@@ -31,3 +31,6 @@ def check_positive(name, value):
     if not (math.isfinite(value) and value > 0):
         raise ValueError(f"{name}={value!r} must be a finite positive number")
     return value
+
+
+FMAX_FLOOR = 1e-14  # eV/Å: below this a force tolerance meets double precision's round-off and is never reached

@@ -11,7 +11,8 @@ SCENE.toml`` and ``pareto`` come from ``ase_msm.scenes.cli``.
 import argparse
 import sys
 
-from .cli_args import add_common_options, check_outputs, database, poisson_ratio, positive_float, quiet, seed, strain
+from .cli_args import (add_common_options, check_outputs, database, force_tolerance, poisson_ratio, positive_float, quiet,
+                       seed, strain)
 from .scenes import paper
 from .scenes.cli import add_commands as add_scene_commands
 from .threads import one_blas_thread
@@ -50,7 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     demo = _subcommand(sub, "demo", "expand the paper's cube by 1 %% and relax it (Section 4)", _demo, ("output",))
     demo.add_argument("--seed", type=seed, default=1, help="random seed of the network")
-    demo.add_argument("--fmax", type=positive_float, default=1e-6, help="FIRE force tolerance, eV/Å")
+    demo.add_argument("--fmax", type=force_tolerance, default=1e-6, help="FIRE force tolerance, eV/Å")
     demo.add_argument("--output", default="cube.traj", help="trajectory of the scaled and relaxed frames")
     cube = _subcommand(sub, "cube", "the Section 4 cube scene: Hardy sigma_22, eps_22 along (x, 5, 5)", _cube)
     cube.add_argument("--rules", nargs="+", default=["k", "kL"], choices=["k", "kL"], help="Eq. 15 stiffness rules")
@@ -58,7 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     cube.add_argument("--K", type=positive_float, default=100.0, help="bulk modulus, eV/Å^3")
     cube.add_argument("--nu", type=poisson_ratio, default=0.25, help="Poisson ratio, in (-1, 0.5)")
     cube.add_argument("--strain", type=strain, default=0.01, help="uniform expansion (negative: compression)")
-    cube.add_argument("--fmax", type=positive_float, default=1e-8, help="MSMNewton force tolerance, eV/Å")
+    cube.add_argument("--fmax", type=force_tolerance, default=1e-8, help="MSMNewton force tolerance, eV/Å")
     var = _subcommand(sub, "variants", "Figures 11-13: k const, kL const, kL-tune, ikL-tune on the cube",
                       _variants, ("plot",))
     var.add_argument("--seeds", nargs="+", type=seed, default=[1], help="random seeds of the networks")

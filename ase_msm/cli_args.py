@@ -21,6 +21,7 @@ import io
 import math
 import os
 
+from .checks import FMAX_FLOOR
 from .material import NU_RANGE
 
 
@@ -39,6 +40,14 @@ def positive_float(text: str) -> float:
     value = _number(text)
     if value <= 0:
         raise argparse.ArgumentTypeError(f"{text} must be > 0")
+    return value
+
+
+def force_tolerance(text: str) -> float:
+    """An fmax in eV/Å, no smaller than ``checks.FMAX_FLOOR`` (round-off: never reached)."""
+    value = positive_float(text)
+    if value < FMAX_FLOOR:
+        raise argparse.ArgumentTypeError(f"{text} is below {FMAX_FLOOR:g} eV/Å: round-off keeps the forces above it")
     return value
 
 

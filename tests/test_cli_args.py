@@ -31,6 +31,7 @@ def exits_with_usage_error(capsys, argv, message):
     (["young", "--strain", "-1.5"], "strain=-1.5 must be non-zero and inside (-1, 1)"),
     (["demo", "--fmax", "-1"], "--fmax: -1 must be > 0"),
     (["demo", "--fmax", "0"], "--fmax: 0 must be > 0"),
+    (["cube", "--fmax", "1e-20"], "--fmax: 1e-20 is below 1e-14 eV/Å: round-off keeps the forces above it"),
     (["demo", "--seed", "-3"], "seed -3 must lie in [0, 2^32)"),
     (["demo", "--output", "no/such/folder/c.traj"], "does not exist"),
     (["cube", "--db", "no/such/folder/r.db"], "does not exist"),

@@ -67,7 +67,9 @@ def test_example_scenes_load_and_plan(path):
 
 @pytest.mark.parametrize("key, value, message", [
     ("outputs", ["hardy_lines"], "outputs = .hardy_lines.: unknown output; the vocabulary is: " + ", ".join(OUTPUTS)),
-    ("stiffness", dict(variant="kL tune"), "stiffness.variant = 'kL tune': allowed values: k const, kL const"),
+    ("stiffness", dict(variant="kL tune"), 'stiffness.variant = "kL tune": allowed values: k const, kL const'),
+    ("network", dict(cutoff=True), "network.cutoff = true: "),
+    ("solver", dict(fmax=1e-20), "solver.fmax = 1e-20: must be >= 1e-14"),  # TOML's spelling, not Python's True
     ("load", dict(strian=0.1), "load.strian = 0.1: unknown key; allowed keys of \\[load\\]: kind, strain"),
     ("network", dict(cutoff=-1.0), "network.cutoff = -1.0: must be > 0"),
     ("material", dict(nu=0.5), "material.nu = 0.5"),
@@ -314,3 +316,13 @@ def test_example_scenes_run_on_a_small_network(name, box, tmp_path, monkeypatch)
         assert report["effects"] == [e for e in effects(sub) if e not in report["cached"]]  # the plan, ran
         assert set(report["metrics"]) == set(scene.outputs)
         assert report.get("relaxation", {}).get("converged", True)
+
+
+def test_poisson_reports_the_nu_the_scene_set():
+    """nu_set is the scene's number, not the (C, D) round trip's 0.4000000000000001."""
+    from ase_msm.scenes import run_scene
+
+    report = run_scene(small(material=dict(nu=0.4), outputs=["poisson"],
+                             load=dict(kind="uniaxial", strain=-0.01, borders="fixed_x")))
+    poisson = report["metrics"]["poisson"]
+    assert poisson["nu_set"] == 0.4 and poisson["error"] == poisson["nu"] - 0.4

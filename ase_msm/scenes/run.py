@@ -213,7 +213,8 @@ def _mechanics(run, scene, network, springs, material, paths, overwrite, net_key
     if "poisson" in outputs:
         nu, eps_xx, eps_lat = run.effect("poisson", lambda: measures.lateral_poisson(
             network.positions, atoms.positions, network.box))
-        metrics["poisson"] = dict(nu=nu, nu_set=material.nu, error=nu - material.nu, eps_axial=eps_xx,
+        nu_set = scene.material.nu  # as written in the scene (material.nu carries the (C, D) round trip's noise)
+        metrics["poisson"] = dict(nu=nu, nu_set=nu_set, error=nu - nu_set, eps_axial=eps_xx,
                                   eps_lateral=eps_lat)
     if "spring_forces" in outputs:
         metrics["spring_forces"] = run.effect("spring_forces", lambda: scene_files.spring_forces(

@@ -5,6 +5,7 @@ import json
 import sys
 from dataclasses import dataclass, field
 
+from ..checks import FMAX_FLOOR
 from ..material import Material
 
 if sys.version_info >= (3, 11):
@@ -112,7 +113,12 @@ POSITIVE = ("network.min_dist", "network.cutoff", "network.max_rejections", "net
 
 
 def _fail(source, key, value, reason):
-    raise SceneError(f"{source}: {key} = {value!r}: {reason}")
+    """A SceneError naming the file, the key and the value as TOML writes it (true, not True)."""
+    try:
+        shown = _toml_value(value)
+    except TypeError:
+        shown = repr(value)
+    raise SceneError(f"{source}: {key} = {shown}: {reason}")
 
 
 def _check_value(source, key, value, default):
@@ -131,6 +137,8 @@ def _check_value(source, key, value, default):
             _fail(source, key, value, "must be an integer")
         if key in POSITIVE and not value > 0:
             _fail(source, key, value, "must be > 0")
+        if key == "solver.fmax" and value < FMAX_FLOOR:
+            _fail(source, key, value, f"must be >= {FMAX_FLOOR:g} eV/Å (round-off keeps the forces above it)")
         return type(default)(value)
     if isinstance(default, list):
         kind = type(default[0]) if default else float
