@@ -68,8 +68,8 @@ def test_example_scenes_load_and_plan(path):
 @pytest.mark.parametrize("key, value, message", [
     ("outputs", ["hardy_lines"], "outputs = .hardy_lines.: unknown output; the vocabulary is: " + ", ".join(OUTPUTS)),
     ("stiffness", dict(variant="kL tune"), 'stiffness.variant = "kL tune": allowed values: k const, kL const'),
-    ("network", dict(cutoff=True), "network.cutoff = true: "),
-    ("solver", dict(fmax=1e-20), "solver.fmax = 1e-20: must be >= 1e-14"),  # TOML's spelling, not Python's True
+    ("network", dict(cutoff=True), "network.cutoff = true: "),  # TOML's spelling, not Python's True
+    ("solver", dict(fmax=1e-20), "solver.fmax = 1e-20: must be >= 1e-14"),
     ("load", dict(strian=0.1), "load.strian = 0.1: unknown key; allowed keys of \\[load\\]: kind, strain"),
     ("network", dict(cutoff=-1.0), "network.cutoff = -1.0: must be > 0"),
     ("material", dict(nu=0.5), "material.nu = 0.5"),
