@@ -17,7 +17,8 @@ match nothing.)
 
 A row holds
   * the atoms (positions, cell, constraints) with the energy, forces (without constraints)
-    and stress that the MSMCalculator gives at that state, as a SinglePointCalculator;
+    and stress that the MSMCalculator gives at that state, as a SinglePointCalculator named
+    "msm" with the calculator's small ``todict()`` (material or D, volume) as its parameters;
   * key-value pairs: ``scene``, ``variant``, ``seed``, ``cutoff``, ``nodes``, ``springs``,
     ``material_K``, ``material_nu``, ``material_C`` (when a material is given) and ``D``,
     ``stress_volume`` (when the calculator has ``volume=`` set), then ``metrics``: every finite real-number, string or bool entry of the dict, nested dicts
@@ -99,7 +100,9 @@ def write_row(db, network: Network, springs: SpringTable, atoms: Atoms, material
     state.calc = MSMCalculator(springs, material=material, D=D, volume=volume)
     results = dict(energy=state.get_potential_energy(), forces=state.get_forces(apply_constraint=False),
                    stress=state.get_stress())
+    parameters = state.calc.todict()
     state.calc = SinglePointCalculator(state, **results)
+    state.calc.name, state.calc.parameters = "msm", parameters  # `ase db` shows "msm" and D, not "unknown"
     pairs = dict(cutoff=network.cutoff, nodes=len(network), springs=len(springs),
                  D=float(material.D if material is not None else D))
     if material is not None:

@@ -48,6 +48,7 @@ def test_round_trip_is_bit_for_bit(tmp_path, state):
     assert (row.tuning_iterations, row.tuning_stop_reason) == (7, "target")
     assert np.array_equal(row.data.arrays["tuning_s_kl"], tuning.s_kl) and "atoms" not in row.data.arrays
     assert row.material_K == pytest.approx(100.0) and row.D == material.D
+    assert row.calculator == "msm" and row.calculator_parameters["material"]["D"] == material.D
 
 
 def test_D_only_row_and_selection(tmp_path, state):
@@ -105,9 +106,9 @@ def test_ase_db_cli_lists_runs(tmp_path, state):
     db = tmp_path / "r.db"
     for variant in ("k", "kL-tune", "kL-tune"):
         results.write_row(db, network, springs, atoms, variant=variant, scene="cube")
-    out = subprocess.run([sys.executable, "-m", "ase", "db", str(db), "variant=kL-tune", "-c", "id,variant,scene"],
+    out = subprocess.run([sys.executable, "-m", "ase", "db", str(db), "variant=kL-tune", "-c", "id,variant,scene,calculator"],
                          capture_output=True, text=True, check=True).stdout
-    assert "Rows: 2" in out and out.count("kL-tune") == 2
+    assert "Rows: 2" in out and out.count("kL-tune") == 2 and out.count("msm") == 2
 
 
 def test_write_row_needs_the_dispersion(tmp_path, state):
