@@ -15,7 +15,7 @@ from ase_msm.forces import spring_virials
 from ase_msm.hardy import HardyProbes
 from ase_msm.measures import deviation
 from ase_msm.scenes import OUTPUTS, Scene, SceneError, line_points, load_scene, run_scene, scene_from_dict
-from ase_msm.scenes.plan import describe, effects
+from ase_msm.scenes.plan import describe, effects, estimate
 from ase_msm.scenes.spec import sweep_points
 
 EXAMPLES = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "examples", "scenes", "*.toml")))
@@ -312,8 +312,11 @@ def test_example_scenes_run_on_a_small_network(name, box, tmp_path, monkeypatch)
     path = os.path.join(os.path.dirname(EXAMPLES[0]), f"{name}.toml")
     raw, scene = load_scene(path, sets=[f"network.box={box}"])
     results = run_sweep(raw, scene, path)
+    seen = set()
     for (_, sub), (_, report) in zip(sweep_points(raw, scene), results):
         assert report["effects"] == [e for e in effects(sub) if e not in report["cached"]]  # the plan, ran
+        # the sweep estimate charges exactly the effects the runner did not take from its cache
+        assert [name for name, seconds in estimate(sub, seen) if seconds > 0] == report["effects"]
         assert set(report["metrics"]) == set(scene.outputs)
         assert report.get("relaxation", {}).get("converged", True)
 

@@ -9,7 +9,7 @@ import json
 import sys
 
 from ..cli_args import seed
-from .plan import describe
+from .plan import describe, sweep_seconds
 
 
 def add_commands(sub, subcommand):
@@ -66,7 +66,10 @@ def run_command(args):
             for _, sub in points[:3]:
                 print(describe(sub))
             if len(points) > 3:
-                print(f"... and {len(points) - 3} more like these (a sweep shares networks, tables and tunings)")
+                print(f"... and {len(points) - 3} more like these")
+            if len(points) > 1:
+                print(f"sweep total ~{sweep_seconds([sub for _, sub in points]):.3f} s (networks, tables, tunings and "
+                      "relaxations that points share counted once)")
             return 0
         log = None if args.quiet else sys.stdout
         if scene.sweep:

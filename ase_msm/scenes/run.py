@@ -7,7 +7,6 @@ measure that a shared machine's load does not inflate), ``metrics`` (keyed by ou
 ``counts``, ``files`` and ``state`` (the network, table, final atoms and material: Python
 objects, left out of the JSON).
 """
-import json
 import time
 from collections import Counter
 
@@ -23,6 +22,7 @@ from ..solve import MSMNewton, curvature_scale
 from ..threads import one_blas_thread
 from ..tuning import ikl_tune, kl_tune
 from . import files as scene_files
+from .plan import cache_keys
 from .spec import TUNING_OPTIONS, SceneError, material_of
 
 COUNTS = Counter()  # process-wide: networks, tables, tunings, relaxations and bond matrices built
@@ -68,10 +68,6 @@ class Runner:
         if key is not None:
             self.cache[key] = (value, seconds, cpu)
         return value
-
-
-def _key(*parts):
-    return json.dumps(parts, sort_keys=True, default=str)
 
 
 def build_network(spec):
@@ -129,24 +125,21 @@ def run_scene(scene, logfile=None, cache=None, overwrite=False):
     report, metrics = run.report, run.report["metrics"]
     t_start = time.perf_counter()
     material = material_of(scene)
-    net_key = _key(scene.network)
-    network = run.effect("network", lambda: build_network(scene.network), key=net_key, count="network")
+    keys = cache_keys(scene)
+    network = run.effect("network", lambda: build_network(scene.network), key=keys["network"], count="network")
     report["network"] = dict(nodes=len(network), springs=len(network.springs), S=network.springs_per_inner_node)
-    table_key = _key(net_key, scene.material, scene.stiffness.variant if scene.stiffness.variant == "k const"
-                     else "kL const", scene.stiffness.density)
-    springs = run.effect("stiffness", lambda: build_table(network, material, scene.stiffness), key=table_key)
+    springs = run.effect("stiffness", lambda: build_table(network, material, scene.stiffness), key=keys["stiffness"])
     if scene.stiffness.variant in ("kL-tune", "ikL-tune"):
-        springs, tuning = run.effect(f"tuning {scene.stiffness.variant}",
-                                     lambda: tune(network, springs, material, scene.stiffness),
-                                     key=_key(table_key, scene.stiffness), count="tuning")
+        name = f"tuning {scene.stiffness.variant}"
+        springs, tuning = run.effect(name, lambda: tune(network, springs, material, scene.stiffness),
+                                     key=keys[name], count="tuning")
         report["tuning"] = dict(iterations=tuning.iterations, stop_reason=tuning.stop_reason,
                                 S_kL=tuning.s_kl[-1])
     if "kl_score" in outputs:
         metrics["kl_score"] = dict(S_kL=run.effect("kl_score", lambda: measures.kl_score(network, springs)))
     atoms = network.atoms
     if outputs - {"kl_score"}:
-        atoms = _mechanics(run, scene, network, springs, material, paths, overwrite, net_key,
-                           _key(table_key, scene.stiffness))
+        atoms = _mechanics(run, scene, network, springs, material, paths, overwrite, keys)
     # the final state, for a database row or a sweep's Figure 3 (not written to the JSON)
     report["state"] = dict(network=network, springs=springs, atoms=atoms, material=material)
     report["times"]["total"] = time.perf_counter() - t_start
@@ -154,7 +147,7 @@ def run_scene(scene, logfile=None, cache=None, overwrite=False):
     return report
 
 
-def _mechanics(run, scene, network, springs, material, paths, overwrite, net_key, table_key):
+def _mechanics(run, scene, network, springs, material, paths, overwrite, keys):
     outputs, metrics, load = set(scene.outputs), run.report["metrics"], scene.load
     probes = None
     radius = scene.hardy.radius * float(np.mean(springs.rest_length_p))  # the probe radius, in Å
@@ -163,7 +156,7 @@ def _mechanics(run, scene, network, springs, material, paths, overwrite, net_key
         points = line_points(network, radius, h.points, h.axis, h.through or None)
         probes = run.effect("bonds line", lambda: HardyProbes(points, network.positions, springs.pairs_p2, radius,
                                                                         springs.shift_p3, network.cell),
-                            key=_key(net_key, h), count="bond_matrix")
+                            key=keys["bonds line"], count="bond_matrix")
 
     def apply_load():
         if load.kind == "uniaxial":
@@ -185,13 +178,12 @@ def _mechanics(run, scene, network, springs, material, paths, overwrite, net_key
         scaled["eps"] = run.effect("line strain scaled", lambda: probes.strain(atoms.positions)[:, c])
     scaled_frame = springview.result_frame(atoms) if "trajectory" in outputs else None
     scaled_positions = atoms.positions.copy()
-    relax_key = _key(table_key, scene.load, scene.solver)
-    result = run.effect("relax", lambda: (relax(atoms, scene.solver), atoms.positions.copy()), key=relax_key,
+    result = run.effect("relax", lambda: (relax(atoms, scene.solver), atoms.positions.copy()), key=keys["relax"],
                         count="relaxation")
     run.report["relaxation"], atoms.positions = result[0], result[1]
     if "hardy_nodes" in outputs:
         nodes = run.effect("bonds nodes", lambda: node_probes(network, radius),
-                           key=_key(net_key, "nodes", scene.hardy.radius), count="bond_matrix")
+                           key=keys["bonds nodes"], count="bond_matrix")
     if "bulk_stress" in outputs:
         relaxed = run.effect("bulk_stress", lambda: measures.bulk_stress(atoms, network, load.strain))
         metrics["bulk_stress"] = dict(scaled=scaled["bulk"].tolist(), relaxed=relaxed.tolist(),
