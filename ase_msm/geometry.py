@@ -42,6 +42,18 @@ def spring_vectors(positions_n3, pairs_p2, shift_p3=None, cell=None) -> np.ndarr
     return d_p3
 
 
+def spring_midpoints(positions_n3, pairs_p2, shift_p3=None, cell=None) -> np.ndarray:
+    """Spring midpoints x_a + d_p / 2 (P, 3); in a periodic cell wrapped into it (fractional
+    coordinates in [0, 1))."""
+    x_n3 = np.asarray(positions_n3, dtype=np.float64)
+    mid_p3 = x_n3[pairs_p2[:, 0]] + 0.5 * spring_vectors(x_n3, pairs_p2, shift_p3, cell)
+    if shift_p3 is None:
+        return mid_p3
+    cell_33 = check_cell(cell, True)
+    fractional_p3 = np.linalg.solve(cell_33.T, mid_p3.T).T
+    return (fractional_p3 - np.floor(fractional_p3)) @ cell_33
+
+
 @numba.njit(inline="always")
 def spring_vector(x_n3, a, b, p, shift_p3, cell_33, periodic):
     """d_p = x_b - x_a (+ S_p . cell when ``periodic``), compiled, as three floats."""

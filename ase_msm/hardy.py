@@ -35,7 +35,7 @@ from scipy.spatial import cKDTree
 from .calculator import msm_calculator
 from .checks import finite_points
 from .forces import VOIGT_I, VOIGT_J, virial_rows
-from .geometry import check_cell, spring_vectors
+from .geometry import check_cell, spring_midpoints, spring_vectors
 
 RADIUS_FACTOR = 1.5  # the paper's probe radius, 1.5 <L>
 MEASURES = ("small", "green")
@@ -123,16 +123,14 @@ def bond_matrix(probes_m3, positions_n3, pairs_p2, radius, chunk=CHUNK, shift_p3
     if chunk < 1:
         raise ValueError(f"chunk={chunk!r} must be a positive number of probes")
     box = _periodic_box(shift_p3, cell)
-    vectors_p3 = spring_vectors(positions, pairs, shift_p3, cell)
-    half_p = 0.5 * np.linalg.norm(vectors_p3, axis=1)
+    half_p = 0.5 * np.linalg.norm(spring_vectors(positions, pairs, shift_p3, cell), axis=1)
     if np.any(half_p == 0):
         p = int(np.flatnonzero(half_p == 0)[0])
         raise ValueError(f"spring {p} joins nodes {tuple(pairs[p].tolist())} at the same position")
     shape = (len(probes), len(pairs))
     if not (len(probes) and len(pairs)):
         return sparse.csr_matrix(shape)
-    midpoints_p3 = positions[pairs[:, 0]] + 0.5 * vectors_p3
-    del vectors_p3
+    midpoints_p3 = spring_midpoints(positions, pairs, shift_p3, cell)
     if box is not None:  # cKDTree's periodic metric wants points in [0, box)
         midpoints_p3, probes = np.mod(midpoints_p3, box) % box, np.mod(probes, box) % box
     midpoints = cKDTree(midpoints_p3, boxsize=box)

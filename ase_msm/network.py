@@ -86,7 +86,7 @@ class Network:
     def bulk_springs(self) -> np.ndarray:
         """Bool mask of springs whose midpoint lies in the bulk region."""
         lo, hi = self.bulk_region()
-        mid = 0.5 * (self.positions[self.springs.pairs_p2[:, 0]] + self.positions[self.springs.pairs_p2[:, 1]])
+        mid = self.springs.midpoints(self.positions, self.cell)
         return np.all((mid >= lo) & (mid <= hi), axis=1)
 
     def with_stiffness(self, material, rule: str = "k", density: str = "bulk") -> SpringTable:

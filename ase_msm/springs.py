@@ -5,7 +5,7 @@ edits one in place (the arrays are read-only).
 """
 import numpy as np
 
-from .geometry import SHIFT_DTYPE, spring_vectors
+from .geometry import SHIFT_DTYPE, spring_midpoints, spring_vectors
 
 RULES = ("k", "kL")
 
@@ -127,6 +127,10 @@ class SpringTable:
     def vectors(self, positions_n3, cell=None) -> np.ndarray:
         """The spring vectors at ``positions_n3`` (``geometry.spring_vectors``; ``cell`` for a periodic table)."""
         return spring_vectors(positions_n3, self.pairs_p2, self.shift_p3, cell)
+
+    def midpoints(self, positions_n3, cell=None) -> np.ndarray:
+        """The spring midpoints at ``positions_n3`` (``geometry.spring_midpoints``)."""
+        return spring_midpoints(positions_n3, self.pairs_p2, self.shift_p3, cell)
 
     def __len__(self) -> int:
         return len(self.pairs_p2)

@@ -87,7 +87,7 @@ def slab_springs(atoms: Atoms, axis: int = 2, slab: float | tuple[float, float] 
     if axis not in (0, 1, 2):
         raise ValueError(f"axis={axis!r}; choose 0, 1 or 2 (x, y, z)")
     x = finite_points(atoms.positions)
-    mid_p = 0.5 * (x[calc.arrays.a_p, axis] + x[calc.arrays.b_p, axis])
+    mid_p = calc.springs.midpoints(x, calc.spring_cell(atoms))[:, axis]
     if slab is None:
         slab = float(np.mean(calc.arrays.L0_p))
     if np.ndim(slab) == 0:
@@ -233,7 +233,8 @@ def write_spring_midpoints(path: PathLike, atoms: Atoms, parts: Mapping[str, np.
         if not index_p.size:
             raise ValueError("select_p selects no spring")
     a_p, b_p = calc.arrays.a_p[index_p], calc.arrays.b_p[index_p]
-    frame = Atoms(symbols=["X"] * len(a_p), positions=0.5 * (x[a_p] + x[b_p]), cell=atoms.cell, pbc=atoms.pbc)
+    mid_p3 = calc.springs.midpoints(x, calc.spring_cell(atoms))[index_p]
+    frame = Atoms(symbols=["X"] * len(a_p), positions=mid_p3, cell=atoms.cell, pbc=atoms.pbc)
     for name, values in arrays.items():
         frame.set_array(name, values[index_p])
     frame.set_array("node_a", a_p.astype(np.int64))

@@ -155,3 +155,16 @@ def test_backend_is_chosen_by_the_arrays(cloud):
     assert np.allclose(compiled_kernel(x_n3, SpringArrays(springs, 0.3, backend="reference"), cell=np.diag(box))[0], ref[0])
     with pytest.raises(ValueError, match="backend='gpu'; choose one of"):
         SpringArrays(springs, 0.3, backend="gpu")
+
+
+def test_midpoints_of_periodic_springs_lie_in_the_cell(cloud):
+    x_n3, box, springs = cloud
+    mid_p3 = springs.midpoints(x_n3, np.diag(box))
+    assert np.all((mid_p3 >= 0) & (mid_p3 < box))
+    # the midpoint is that of the spring's own image, half its length from both ends (modulo the cell)
+    d_p3 = springs.vectors(x_n3, np.diag(box))
+    for end, sign in ((springs.pairs_p2[:, 0], 0.5), (springs.pairs_p2[:, 1], -0.5)):
+        gap = (mid_p3 - x_n3[end] - sign * d_p3) / box
+        assert np.allclose(gap, np.round(gap), atol=1e-12)
+    free = SpringTable(springs.pairs_p2, 1.0, springs.rest_length_p)
+    assert np.allclose(free.midpoints(x_n3), 0.5 * (x_n3[springs.pairs_p2[:, 0]] + x_n3[springs.pairs_p2[:, 1]]))
