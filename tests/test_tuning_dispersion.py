@@ -92,3 +92,61 @@ def test_ikl_tune_reaches_the_target_for_dispersive_materials(cube6, nu):
     assert kernel_score(cube6, springs, material.D) == pytest.approx(report.s_kl[-1], rel=1e-9)
     assert report.s_kl[-1] < tuning.TARGET
     assert min(e for e in report.stress_error if np.isfinite(e)) < report.stress_error[0]
+
+
+@pytest.fixture(scope="module")
+def periodic4():
+    return periodic_network()
+
+
+def periodic_network(box=4.0, seed=2, min_dist=0.46, cutoff=0.885, attempts=30_000):
+    """A random periodic network built here (RSA with minimum-image distances, springs from
+    ASE's neighbour list: i < j, d = x_j - x_i + S . cell), every node inner; a stand-in
+    until ``random_network(pbc=True)``."""
+    from ase import Atoms
+    from ase.neighborlist import neighbor_list
+
+    from ase_msm import Network, SpringTable
+    x = np.empty((attempts, 3))
+    n = 0
+    for trial in np.random.default_rng(seed).uniform(0.0, box, (attempts, 3)):
+        d = x[:n] - trial
+        d -= box * np.round(d / box)
+        if not n or np.min(np.einsum("ij,ij->i", d, d)) >= min_dist**2:
+            x[n], n = trial, n + 1
+    x = x[:n]
+    i, j, d, S = neighbor_list("ijdS", Atoms(positions=x, cell=[box] * 3, pbc=True), cutoff)
+    keep = i < j
+    springs = SpringTable(np.stack([i[keep], j[keep]], 1), 1.0, d[keep], n_nodes=len(x), shifts=S[keep],
+                          periodic=True)
+    return Network(x, springs, (box,) * 3, cutoff, inner=np.ones(len(x), bool))
+
+
+@pytest.mark.parametrize("nu", (0.25, 0.45, -0.9))
+def test_a_periodic_network_tunes_to_the_target_with_every_node_balanced(periodic4, nu):
+    network = periodic4
+    material = Material(K=100.0, nu=nu)
+    start = network.springs.with_stiffness(material, "kL", network.volume)
+    springs, report = tuning.kl_tune(network, start, material)
+    assert report.stop_reason == "target"
+    prestrain = tuning.Prestrain(network, springs, material.D, tuning.EPS)
+    f_n3, S_p = prestrain.response(np.asarray(springs.stiffness_p))
+    balance = tuning.ForceBalance(prestrain, network.inner, S_p)
+    assert balance.count == len(network)  # every node is balanced, none is a border
+    assert balance_score(f_n3, balance.scale(S_p), network.inner) == pytest.approx(report.s_kl[-1], rel=1e-9)
+    assert report.s_kl[-1] < tuning.TARGET < report.s_kl[0]
+    assert np.allclose(f_n3.sum(axis=0), 0.0, atol=1e-12 * np.abs(f_n3).max())
+    # the whole cell is the bulk: keep_modulus holds -sum S L over every spring
+    S0_p = prestrain.response(np.asarray(start.stiffness_p))[1]
+    assert np.sum(S_p * prestrain.L_p) == pytest.approx(np.sum(S0_p * prestrain.L_p), rel=1e-10)
+
+
+def test_ikl_tune_on_a_periodic_network_probes_every_node(periodic4):
+    network = periodic4
+    material = Material(K=100.0, nu=0.4)
+    radius = 1.025
+    assert np.all(tuning.probe_nodes(network, radius))  # no probe is "outside" a periodic cell
+    start = network.springs.with_stiffness(material, "kL", network.volume)
+    springs, report = tuning.ikl_tune(network, start, material, max_iter=5, radius=radius)
+    assert report.stop_reason == "target" and report.s_kl[-1] < tuning.TARGET
+    assert report.stress_error[-1] < report.stress_error[0]

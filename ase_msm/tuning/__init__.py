@@ -19,10 +19,10 @@ protocol), ``descent`` (the engine) and ``methods`` (what users call); their pub
 names are all here.
 """
 from ..measures import kl_score
-from .descent import CLAMP, METHODS, MIN_CHANGE, TARGET, Options
+from .descent import CLAMP, METHODS, MIN_CHANGE, PROGRESS, TARGET, Options, clamp_box
 from .methods import UPDATES, TuningReport, ikl_tune, kl_const, kl_tune, probe_nodes, variants
 from .terms import EPS, IDENTITY_6, VOIGT_WEIGHT, ForceBalance, Prestrain, ProbeStress, target_stress
 
-__all__ = ["CLAMP", "EPS", "IDENTITY_6", "METHODS", "MIN_CHANGE", "TARGET", "UPDATES", "VOIGT_WEIGHT",
-           "ForceBalance", "Options", "Prestrain", "ProbeStress", "TuningReport", "ikl_tune", "kl_const",
+__all__ = ["CLAMP", "EPS", "IDENTITY_6", "METHODS", "MIN_CHANGE", "PROGRESS", "TARGET", "UPDATES", "VOIGT_WEIGHT",
+           "ForceBalance", "Options", "Prestrain", "ProbeStress", "TuningReport", "clamp_box", "ikl_tune", "kl_const",
            "kl_score", "kl_tune", "probe_nodes", "target_stress", "variants"]

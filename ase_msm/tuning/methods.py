@@ -119,10 +119,11 @@ def _run(name, springs, descent, k_start, options, score, error, logfile, callba
 
 def _prestrain(network, springs, D, options):
     """The pre-strain, its force-balance term, the Eq. 15 weights to keep and the start's
-    relative change of bulk mean stress (-sum S_p L_p over bulk springs)."""
+    relative change of bulk mean stress (-sum S_p L_p over bulk springs; all springs of
+    a periodic table)."""
     prestrain = Prestrain(network, springs, D, options.eps)
     S0_p = prestrain.response(np.asarray(springs.stiffness_p))[1]
-    bulk_p = network.bulk_springs()
+    bulk_p = np.ones(len(springs), bool) if springs.periodic else network.bulk_springs()  # no surface
     lever_p = prestrain.L_p * bulk_p
     keep_c = _stress_weights(prestrain, lever_p) if options.keep_modulus else None
     trace0 = _vdot(S0_p, lever_p)
@@ -177,7 +178,10 @@ def kl_tune(network, springs, material=None, *, D=None, eps=EPS, clamp=CLAMP, ta
 
 
 def probe_nodes(network, radius):
-    """Inner nodes whose probe sphere of ``radius`` lies inside the box."""
+    """Inner nodes whose probe sphere of ``radius`` lies inside the box; on a periodic
+    network (no surface, probes see the springs' periodic images) every inner node."""
+    if network.springs.periodic:
+        return network.inner.copy()
     return network.inner & inner_mask(network.positions, network.box, radius)
 
 
