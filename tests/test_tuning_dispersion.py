@@ -150,3 +150,20 @@ def test_ikl_tune_on_a_periodic_network_probes_every_node(periodic4):
     springs, report = tuning.ikl_tune(network, start, material, max_iter=5, radius=radius)
     assert report.stop_reason == "target" and report.s_kl[-1] < tuning.TARGET
     assert report.stress_error[-1] < report.stress_error[0]
+
+
+@pytest.mark.parametrize("nu", (0.45, -0.9))
+def test_the_tuned_bulk_keeps_its_stress_on_relaxation(nu):
+    """What the balance is for: expanded 1 % and relaxed (borders frozen, MSMNewton), the tuned
+    bulk keeps its scaled stress (measured: within 0.15 %), kL const loses 9-14 %."""
+    from ase_msm.scenes import run_scene
+    from ase_msm.scenes.spec import scene_from_dict
+    ratio = {}
+    for variant in ("kL const", "kL-tune"):
+        scene = scene_from_dict(dict(name="cube", outputs=["bulk_stress"], network=dict(kind="random", box=[6.0] * 3,
+                                     seed=1), material=dict(K=100.0, nu=nu), stiffness=dict(variant=variant),
+                                     load=dict(kind="expand", strain=0.01),
+                                     solver=dict(name="newton", fmax=1e-8, max_steps=1000)))
+        bulk = run_scene(scene)["metrics"]["bulk_stress"]
+        ratio[variant] = bulk["mean_diagonal"] / bulk["mean_diagonal_scaled"]
+    assert abs(ratio["kL-tune"] - 1) < 0.005 < 0.05 < 1 - ratio["kL const"]
