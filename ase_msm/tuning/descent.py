@@ -194,7 +194,8 @@ class Options:
         if not self.eps > 0:
             raise ValueError(f"eps={self.eps!r} must be > 0")
         if not (_is_number(self.clamp) and 0 < self.clamp < 1):
-            raise ValueError(f"clamp={self.clamp!r} must lie in (0, 1): k stays within (1 +- clamp) k_start")
+            raise ValueError(f"clamp={self.clamp!r} must lie in (0, 1): "
+                             "k stays within (1 -+ clamp)^(1 / (1 - |D|)) k_start")
         if not (isinstance(self.max_iter, (int, np.integer)) and self.max_iter >= 0):
             raise ValueError(f"max_iter={self.max_iter!r} must be an integer >= 0")
         if not isinstance(self.keep_modulus, (bool, np.bool_)):

@@ -163,11 +163,11 @@ def kl_tune(network, springs, material=None, *, D=None, eps=EPS, clamp=CLAMP, ta
     end too hard softens.  Each k stays within (1 +- clamp)^(1 / (1 - |D|)) of its
     start value (``descent.clamp_box``); each iteration lowers S_kL; the loop stops at
     S_kL < ``target`` or when no k changes by more than ``min_change`` of its start value
-    while S_kL falls by less than ``PROGRESS``.  ``method``: 'cg'
-    (default) or 'descent' (plain steepest descent, 2-3x more iterations).
-    ``keep_modulus``: hold the pre-strain's bulk virial stress fixed (D = 0: sum k L^2
-    over the bulk springs, Eq. 15); without it the bulk modulus drops by ~7 % (docs/tuning.md).  ``callback(iteration, springs)``
-    sees each new table; ``logfile``: ASE-style ('-' stdout, None silent, path or file).
+    while S_kL falls by less than ``PROGRESS``.  ``method``: 'cg' (default) or 'descent'
+    (plain steepest descent, 2-3x more iterations).  ``keep_modulus``: hold the
+    pre-strain's bulk virial stress fixed (D = 0: sum k L^2 over the bulk springs, Eq. 15;
+    periodic: all springs); without it the bulk modulus drops by ~7 % (docs/tuning.md).
+    ``callback(iteration, springs)`` sees each new table; ``logfile``: ASE-style ('-' stdout, None silent, path or file).
     Returns (new SpringTable with the original rest lengths, TuningReport).
     """
     check_table(network, springs)
