@@ -7,15 +7,15 @@ is inner when the sphere of radius ``cutoff`` around it lies inside the box (Sec
 import os
 import zipfile
 
-import numba
 import numpy as np
 from ase import Atoms
 from ase.constraints import FixAtoms
 
-from .checks import check_open, finite_points
+from .checks import check_box, check_open, finite_points
 from .files import write_atomically
 from .material import D_RANGE
-from .rsa import pairs_within, swept_points
+from .pairs import pairs_within
+from .rsa import random_points
 from .springs import SpringTable
 
 FORMAT = "ase_msm.network/1"
@@ -28,7 +28,7 @@ class Network:
         positions = finite_points(positions)
         if springs.n_nodes != len(positions):
             raise ValueError(f"spring table is for {springs.n_nodes} nodes, the network has {len(positions)}")
-        self.box = _check_box(box)
+        self.box = check_box(box)
         self.cutoff = _check_cutoff(cutoff)
         self.positions = positions
         self.springs = springs
@@ -140,13 +140,6 @@ class Network:
         return cls(arrays["positions"], springs, arrays["box"], arrays["cutoff"], arrays["inner"])
 
 
-def _check_box(box):
-    box = np.asarray(box, dtype=np.float64).reshape(-1)
-    if box.shape != (3,) or not np.all(np.isfinite(box)) or np.any(box <= 0):
-        raise ValueError(f"box={tuple(box)} must be three finite positive lengths")
-    return box
-
-
 def _check_cutoff(cutoff):
     cutoff = np.asarray(cutoff, dtype=np.float64)
     if cutoff.shape != () or not (np.isfinite(cutoff) and cutoff > 0):
@@ -164,77 +157,6 @@ def springs_within(positions, cutoff):
     """All pairs i < j closer than ``cutoff``, sorted, rest length = their distance (a free body)."""
     pairs_p2, d_p = pairs_within(positions, cutoff)
     return SpringTable(pairs_p2, 1.0, d_p, n_nodes=len(positions))
-
-
-@numba.njit(cache=True)
-def _sequential_addition(box, min_dist, max_rejections, max_nodes, seed):
-    np.random.seed(seed)
-    cell = min_dist / np.sqrt(3.0)  # a cell holds at most one node
-    shape = np.maximum(np.ceil(box / cell).astype(np.int64), 1)
-    grid = -np.ones((shape[0], shape[1], shape[2]), dtype=np.int64)
-    points = np.empty((max_nodes, 3))
-    reach = 2  # cells within min_dist: ceil(sqrt(3))
-    n, rejected, d2min = 0, 0, min_dist * min_dist
-    while rejected < max_rejections and n < max_nodes:
-        x = np.random.random() * box[0]
-        y = np.random.random() * box[1]
-        z = np.random.random() * box[2]
-        ci = min(int(x / cell), shape[0] - 1)
-        cj = min(int(y / cell), shape[1] - 1)
-        ck = min(int(z / cell), shape[2] - 1)
-        ok = grid[ci, cj, ck] < 0
-        if ok:
-            for i in range(max(ci - reach, 0), min(ci + reach + 1, shape[0])):
-                for j in range(max(cj - reach, 0), min(cj + reach + 1, shape[1])):
-                    for k in range(max(ck - reach, 0), min(ck + reach + 1, shape[2])):
-                        q = grid[i, j, k]
-                        if q >= 0:
-                            dx = points[q, 0] - x
-                            dy = points[q, 1] - y
-                            dz = points[q, 2] - z
-                            if dx * dx + dy * dy + dz * dz < d2min:
-                                ok = False
-                                break
-                    if not ok:
-                        break
-                if not ok:
-                    break
-        if ok:
-            points[n, 0], points[n, 1], points[n, 2] = x, y, z
-            grid[ci, cj, ck] = n
-            n += 1
-            rejected = 0
-        else:
-            rejected += 1
-    return points[:n].copy()
-
-
-def random_points(box, min_dist, seed=0, max_rejections=10_000, attempts=None):
-    """Random sequential addition in the box, no two points closer than ``min_dist``.
-
-    Candidates are drawn uniformly over the whole box one at a time (no moving window,
-    so no density seams); filling stops after ``max_rejections`` consecutive rejected
-    candidates.  The default 10^4 gives the paper's ~6,900 nodes in the 10^3 cube with
-    min_dist 0.46; larger values approach saturation (~7,800).  A run of 10^4 rejections
-    comes sooner in a bigger box, so the density falls as the box grows.  ``attempts``
-    instead stops after that many candidates per sphere volume (pi / 6) min_dist^3 (the
-    RSA time), the same everywhere in any box, so every box gets the same material;
-    ``rsa.PAPER_ATTEMPTS`` = 40 matches the paper cube's mean node count.  Candidates
-    are then swept in cell order (``rsa.swept_points``; ``max_rejections`` is unused).
-    """
-    box = _check_box(box)
-    min_dist = float(min_dist)
-    if not (np.isfinite(min_dist) and min_dist > 0):
-        raise ValueError(f"min_dist={min_dist!r} must be a finite positive number")
-    if attempts is not None:
-        return swept_points(box, min_dist, attempts, seed)
-    if int(max_rejections) < 1:
-        raise ValueError(f"max_rejections={max_rejections!r} must be >= 1")
-    # no more points than spheres of radius min_dist/2 fit in the grown box (packing bound)
-    cap = np.prod(box + min_dist) / (np.pi / 6 * min_dist**3) * 0.75 + 8
-    if cap > 5e7:
-        raise ValueError(f"box {tuple(box)} with min_dist={min_dist} would hold ~{cap:.3g} nodes; too many")
-    return _sequential_addition(box, min_dist, int(max_rejections), int(cap), int(seed) % (2**32))
 
 
 def spatial_order(positions, cell):

@@ -8,7 +8,8 @@ from ase_msm.hardy import bond_matrix, default_radius
 from ase_msm.jacobian import Linearisation
 from ase_msm.multigrid import free_block, rigid_modes
 from ase_msm.network import random_points
-from ase_msm.rsa import PAPER_ATTEMPTS, pairs_within
+from ase_msm.pairs import pairs_within
+from ase_msm.rsa import PAPER_ATTEMPTS
 from ase_msm.scenes import expand
 from ase_msm.solve import MSMNewton, allowed_projectors
 
