@@ -37,5 +37,5 @@ def check_box(box):
     """``box`` as three finite positive lengths (float64); ValueError naming it otherwise."""
     box = np.asarray(box, dtype=np.float64).reshape(-1)
     if box.shape != (3,) or not np.all(np.isfinite(box)) or np.any(box <= 0):
-        raise ValueError(f"box={tuple(box)} must be three finite positive lengths")
+        raise ValueError(f"box={tuple(box.tolist())} must be three finite positive lengths")
     return box

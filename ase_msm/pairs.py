@@ -15,6 +15,8 @@ prints the comparison).  And the free and periodic networks share one code path.
 import numba
 import numpy as np
 
+from .checks import check_box
+
 
 @numba.njit(cache=True)
 def _cell_of(x_n3, i, lo, cell_3, shape, axis):
@@ -132,19 +134,22 @@ def pairs_within(positions_n3, cutoff):
     return pairs_p2, d_p
 
 
+def check_periodic_cutoff(cutoff, box):
+    """(cutoff, box) as a float and three lengths; ValueError unless 0 < cutoff < box / 2 along every axis."""
+    cutoff, box_3 = float(cutoff), check_box(box)
+    if not (np.isfinite(cutoff) and 0 < cutoff < box_3.min() / 2):
+        raise ValueError(f"cutoff={cutoff!r} must be below half the periodic box {tuple(box_3.tolist())} "
+                         "along every axis (so that each pair has one image)")
+    return cutoff, box_3
+
+
 def periodic_pairs_within(positions_n3, cutoff, box):
     """All pairs i < j closer than ``cutoff`` in the periodic box [0, box) (orthorhombic,
     minimum image): pairs (P, 2) sorted by (i, j), distances (P,) and int8 cell shifts (P, 3)
     with |x_b - x_a + S * box| = d.  Needs cutoff < box / 2 along every axis (one image per
     pair) and positions inside [0, box)."""
     x_n3 = np.ascontiguousarray(positions_n3, dtype=np.float64)
-    cutoff = float(cutoff)
-    box_3 = np.asarray(box, dtype=np.float64).reshape(-1)
-    if box_3.shape != (3,) or not np.all(np.isfinite(box_3) & (box_3 > 0)):
-        raise ValueError(f"box={tuple(box_3.tolist())} must be three finite positive lengths")
-    if not (np.isfinite(cutoff) and 0 < cutoff < box_3.min() / 2):
-        raise ValueError(f"cutoff={cutoff!r} must be below half the periodic box {tuple(box_3.tolist())} "
-                         "along every axis (so that each pair has one image)")
+    cutoff, box_3 = check_periodic_cutoff(cutoff, box)
     outside = ~np.all((x_n3 >= 0) & (x_n3 < box_3), axis=1)
     if outside.any():
         i = int(np.flatnonzero(outside)[0])
