@@ -1,7 +1,7 @@
 """The ``msm-network`` io format for ASE: network files (``Network.save``'s .npz) as Atoms.
 
 ``read_msm_network(path)`` gives the nodes as ``Network.make_atoms()`` does (cell = box,
-non-inner nodes under FixAtoms, per-node array ``inner``), ``atoms.info["msm_cutoff"]``,
+pbc as the network, a free network's non-inner nodes under FixAtoms, per-node array ``inner``), ``atoms.info["msm_cutoff"]``,
 and an MSMCalculator carrying the file's spring table, with the dispersion ``D`` stored in
 the file (``Network.save(..., D=...)``, or written by ``write_msm_network``) and D = 0
 (plain springs) when the file has none; ``atoms.info["msm_D"]`` says which.
@@ -39,6 +39,9 @@ def write_msm_network(filename: str, atoms: Atoms) -> None:
     if "msm_cutoff" not in atoms.info:
         raise ValueError("writing a network file needs atoms.info['msm_cutoff'] (the spring cutoff; "
                          "Network.atoms and Network.make_atoms set it)")
+    if atoms.calc.springs.periodic and not atoms.cell.orthorhombic:
+        raise ValueError(f"a periodic network file holds an orthorhombic box; the cell {atoms.cell.cellpar().round(6).tolist()} "
+                         "(lengths, angles) is sheared")
     inner = atoms.get_array("inner").astype(bool) if "inner" in atoms.arrays else None
     network = Network(atoms.positions, atoms.calc.springs, atoms.cell.lengths(), atoms.info["msm_cutoff"], inner)
     network.save(filename, overwrite=True, D=atoms.calc.D)

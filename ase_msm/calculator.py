@@ -14,6 +14,7 @@ from ase.calculators.calculator import Calculator, PropertyNotImplementedError, 
 
 from .checks import check_open, check_positive
 from .forces import KernelPass, SpringArrays, spring_virials
+from .geometry import cell_images, nearest_shifts
 from .jacobian import Linearisation
 from .material import D_RANGE, Material
 from .plugin import register_calculator
@@ -53,6 +54,11 @@ class MSMCalculator(Calculator):
     row; ``todict(springs=True)`` adds the table, and ``MSMCalculator(**calc.todict(springs=True))``
     rebuilds the same calculator.
 
+    A periodic table (``atoms.pbc`` must be True, the cell is the atoms') has its springs
+    formed through the nearest images of their nodes, so ``atoms.wrap()`` or a node moved
+    by a lattice vector changes nothing (``ase_msm.geometry``); ``calc.arrays`` then
+    carries the current shifts, ``calc.springs`` those it was built with.
+
     Properties: energy (= free_energy), forces, stress (virial over the volume, ASE
     sign: tension positive, Voigt xx yy zz yz xz xy) and stresses (each spring's
     virial split half to each node, over the same volume, so they sum to stress).
@@ -65,6 +71,7 @@ class MSMCalculator(Calculator):
     discard_results_on_any_change = True
     nolabel = True
     _pass = None  # the last KernelPass, valid for self.atoms
+    _images = None  # a periodic table's node cell images at the last re-imaging (``_follow_images``)
     threaded = False  # True: forces on numba's threads (benchmarks/peers.py --threads; docs/performance.md)
 
     def __init__(self, springs: "SpringTable | dict", material: "Material | dict | None" = None,
@@ -107,7 +114,7 @@ class MSMCalculator(Calculator):
             raise ValueError("give exactly one of material= or D=")
         changed = super().set(**kwargs)
         if changed:
-            self._arrays = None
+            self._arrays = self._images = None
             self._pass = None
         return changed
 
@@ -210,8 +217,10 @@ class MSMCalculator(Calculator):
         self._pass = None  # no stale pass survives an error below
         if len(self.atoms) != self.springs.n_nodes:
             raise ValueError(f"atoms has {len(self.atoms)} nodes but the spring table is for {self.springs.n_nodes}")
-        last = KernelPass(self.atoms.positions, self.arrays, self.min_length_ratio, node_virials, self.threaded,
-                          self.spring_cell(self.atoms))
+        cell = self.spring_cell(self.atoms)
+        if cell is not None:
+            self._follow_images(self.atoms.positions, cell)
+        last = KernelPass(self.atoms.positions, self.arrays, self.min_length_ratio, node_virials, self.threaded, cell)
         last.check_finite()
         if last.n_collapsed:
             L_p = last.L_p
@@ -221,6 +230,16 @@ class MSMCalculator(Calculator):
                 f"{L_p[p] / self.arrays.L0_p[p]:.3g} of its rest length; below min_length_ratio={self.min_length_ratio}")
         self._pass = last
         return last
+
+    def _follow_images(self, positions_n3, cell):
+        """A periodic table's springs through the nearest images of their nodes (``geometry``):
+        re-imaged when a node has changed cell image since the last pass (``atoms.wrap()``)."""
+        images_n3 = cell_images(positions_n3, cell)
+        if self._images is None or not np.array_equal(images_n3, self._images):
+            shift_p3 = nearest_shifts(positions_n3, self.springs.pairs_p2, cell)
+            if not np.array_equal(shift_p3, self.arrays.shift_p3):
+                self._arrays = self.arrays.with_shifts(shift_p3)
+            self._images = images_n3
 
     def spring_cell(self, atoms):
         """The cell the springs live in (None for a free table); atoms.pbc must match the table."""

@@ -87,6 +87,12 @@ class SpringArrays:
         shifts = self.shift_p3 if self.periodic else None
         return spring_vectors(positions_n3, np.stack([self.a_p, self.b_p], axis=1), shifts, cell)
 
+    def with_shifts(self, shift_p3):
+        """The same periodic springs through other cell images (``geometry.nearest_shifts``)."""
+        other = copy.copy(self)
+        other.shift_p3 = _frozen(shift_p3, self.shift_p3.dtype)
+        return other
+
     def with_backend(self, backend: str):
         """The same arrays evaluated by another backend."""
         other = copy.copy(self)

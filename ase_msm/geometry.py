@@ -10,7 +10,12 @@ is the numpy form; ``spring_vector`` the compiled one, inlined in the numba loop
 kernel and the Jacobian (with ``periodic`` a compile-time constant, a free body reads no
 shifts).  Wrapping a node into the cell moves it by a lattice vector and changes its
 springs' shifts by the opposite amount, so a periodic body's springs are those of its
-table, not of the current minimum image: the spring table is the topology.
+table, not of the current minimum image: the spring table is the topology.  The
+calculator re-images them (``nearest_shifts``: each spring through the nearest image of
+its nodes, as MD codes treat bonds) whenever a node has changed cell image
+(``cell_images``), so ``atoms.wrap()`` or a node moved by a lattice vector changes
+nothing; this needs every spring shorter than half the cell (true for a network built
+with cutoff < box / 2 until a spring stretches to half the box).
 """
 import numba
 import numpy as np
@@ -40,6 +45,23 @@ def spring_vectors(positions_n3, pairs_p2, shift_p3=None, cell=None) -> np.ndarr
     if shift_p3 is not None:
         d_p3 += shift_p3 @ check_cell(cell, True)
     return d_p3
+
+
+def _scaled(positions_n3, cell):
+    return np.linalg.solve(check_cell(cell, True).T, np.asarray(positions_n3, dtype=np.float64).T).T
+
+
+def cell_images(positions_n3, cell) -> np.ndarray:
+    """The cell image each node lies in: the floor of its scaled coordinates, int (N, 3)."""
+    return np.floor(_scaled(positions_n3, cell)).astype(np.int64)
+
+
+def nearest_shifts(positions_n3, pairs_p2, cell) -> np.ndarray:
+    """Each spring's cell shift to the nearest image of b seen from a (scaled coordinates:
+    S_p = -rint(s_b - s_a)), int8 (P, 3); the table's own shifts while no node has left the
+    image it was built in, for springs shorter than half the cell."""
+    s_n3 = _scaled(positions_n3, cell)
+    return (-np.rint(s_n3[pairs_p2[:, 1]] - s_n3[pairs_p2[:, 0]])).astype(SHIFT_DTYPE)
 
 
 @numba.njit(inline="always")

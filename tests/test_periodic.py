@@ -1,9 +1,18 @@
 """Periodic networks: RSA and the pair search in a periodic box, periodic networks with an MSMCalculator."""
+import ase.io
 import numpy as np
 import pytest
+from ase.constraints import FixAtoms
+from ase.filters import FrechetCellFilter
+from ase.optimize import FIRE, LBFGS
+from scipy.spatial import cKDTree
+from threadpoolctl import threadpool_limits
 
+from ase_msm import Material, MSMCalculator, Network, cubic_lattice_network, random_network
+from ase_msm.geometry import spring_vectors
+from ase_msm.network import spatial_order
 from ase_msm.pairs import periodic_pairs_within
-from ase_msm.rsa import GROWTH, random_points
+from ase_msm.rsa import GROWTH, PAPER_ATTEMPTS, random_points
 
 BOX = np.array([2.6, 2.1, 1.9])  # small, not a cube
 
@@ -114,3 +123,227 @@ def test_periodic_pairs_refuse_bad_input():
         periodic_pairs_within(np.where(np.arange(len(x))[:, None] == 3, x + BOX, x), 0.885, BOX)
     with pytest.raises(ValueError, match=r"box=\(2.6, -1.0, 1.9\) must be three finite positive lengths"):
         periodic_pairs_within(x, 0.885, (2.6, -1.0, 1.9))
+
+
+# --- periodic networks (the spring table's shifts, MSMCalculator on periodic atoms) ---
+
+PBOX = (3.6, 3.2, 3.0)
+
+
+@pytest.fixture(scope="module")
+def periodic_net():
+    return random_network(box=PBOX, seed=3, attempts=PAPER_ATTEMPTS, pbc=True)
+
+
+def _stiff(net, nu=0.25, rule="k"):
+    material = Material(K=100.0, nu=nu)
+    return material, net.with_stiffness(material, rule)
+
+
+def _periodic_atoms(net, nu=0.25, rule="k", jiggle=0.0, seed=0):
+    material, springs = _stiff(net, nu, rule)
+    atoms = net.atoms
+    atoms.calc = MSMCalculator(springs, material=material)
+    if jiggle:
+        atoms.positions += np.random.default_rng(seed).normal(scale=jiggle, size=atoms.positions.shape)
+    return atoms
+
+
+def test_free_network_is_built_as_before():
+    """pbc=False (the default) builds the free network of the brute-force RSA: same points in the
+    same spatial order, the cKDTree's pairs, no shifts, non-periodic atoms with FixAtoms."""
+    net = random_network(box=BOX, seed=5, max_rejections=200)
+    assert np.array_equal(net.positions, spatial_order(_reference_rejection_rule(BOX, 0.46, 5, 200, False), 0.885))
+    assert {tuple(p) for p in net.springs.pairs_p2} == cKDTree(net.positions).query_pairs(0.885)
+    assert not net.periodic and net.springs.shift_p3 is None and not net.inner.all()
+    atoms = net.atoms
+    assert not atoms.pbc.any() and isinstance(atoms.constraints[0], FixAtoms)
+
+
+def test_every_node_of_a_periodic_network_has_a_full_neighbourhood():
+    """Springs per node over all nodes of a periodic box match those of a free cube's inner nodes."""
+    periodic = random_network(box=(6.0,) * 3, seed=1, attempts=PAPER_ATTEMPTS, pbc=True)
+    free = random_network(box=(6.0,) * 3, seed=1, attempts=PAPER_ATTEMPTS)
+    deg_p, deg_f = periodic.springs.degree_n, free.springs.degree_n[free.inner]
+    assert periodic.inner.all() and periodic.springs_per_inner_node == deg_p.mean()
+    assert abs(deg_p.mean() - deg_f.mean()) < 0.4 and 0.8 < deg_p.std() / deg_f.std() < 1.25
+    assert deg_p.min() >= deg_f.min() - 1 > free.springs.degree_n[~free.inner].min()  # no surface nodes
+    assert abs(len(periodic) / 6.0**3 / (free.inner.sum() / (6.0 - 2 * 0.885) ** 3) - 1) < 0.03  # the bulk density
+
+
+def test_periodic_network_springs_are_the_minimum_image_pairs(periodic_net):
+    x, box = periodic_net.positions, np.asarray(PBOX)
+    r = np.linalg.norm(_min_image(x[None] - x[:, None], box), axis=-1)
+    i, j = np.nonzero(np.triu(r < 0.885, 1))
+    springs = periodic_net.springs
+    assert springs.periodic and np.array_equal(springs.pairs_p2, np.c_[i, j])
+    d_p3 = spring_vectors(x, springs.pairs_p2, springs.shift_p3, np.diag(box))
+    assert np.allclose(np.linalg.norm(d_p3, axis=1), springs.rest_length_p, rtol=0, atol=1e-14)
+    atoms = periodic_net.atoms
+    assert atoms.pbc.all() and np.array_equal(atoms.cell.array, np.diag(box)) and not atoms.constraints
+    lo, hi = periodic_net.bulk_region()
+    assert np.array_equal(lo, np.zeros(3)) and np.array_equal(hi, box) and periodic_net.bulk_springs().all()
+    with pytest.raises(ValueError, match=r"cutoff=1.6 must be below half the periodic box \(3.6, 3.2, 3.0\)"):
+        random_network(box=PBOX, cutoff=1.6, pbc=True)
+
+
+def test_periodic_cubic_lattice_has_18_springs_per_node():
+    lattice = cubic_lattice_network((4, 5, 6), spacing=0.5, pbc=True)
+    assert np.all(lattice.springs.degree_n == 18) and lattice.inner.all() and len(lattice.springs) == 9 * 120
+    assert sorted(set(np.round(lattice.springs.rest_length_p, 12))) == [0.5, round(0.5 * np.sqrt(2), 12)]
+    with pytest.raises(ValueError, match=r"shape=\(4, 3, 6\): a periodic lattice needs at least 4 nodes"):
+        cubic_lattice_network((4, 3, 6), pbc=True)
+
+
+@pytest.mark.parametrize("rule", ["k", "kL"])
+def test_eq15_fills_the_periodic_box(periodic_net, rule):
+    """No surface: density 'bulk' = 'body' = all springs over the box, and the affine trace of the
+    stress at uniform strain eps is exactly 9 K eps / (1 + eps)^2 (Eq. 15, D = 0)."""
+    material, springs = _stiff(periodic_net, 0.25, rule)
+    assert np.array_equal(springs.stiffness_p, periodic_net.with_stiffness(material, rule, density="body").stiffness_p)
+    atoms = periodic_net.atoms
+    atoms.calc = MSMCalculator(springs, material=material)
+    eps = 0.01
+    atoms.set_cell(atoms.cell * (1 + eps), scale_atoms=True)
+    assert np.isclose(atoms.get_stress()[:3].sum(), 9 * material.K * eps / (1 + eps) ** 2, rtol=1e-12)
+
+
+@pytest.mark.parametrize("nu", [0.25, 0.4, -0.5])
+def test_periodic_forces_sum_to_zero_and_ignore_images(periodic_net, nu):
+    """Zero net force (not torque: a periodic body has none conserved); the same forces and stress
+    after shifting every node by any vector, wrapping into the cell, and moving one node by a
+    lattice vector."""
+    atoms = _periodic_atoms(periodic_net, nu, "kL", jiggle=0.03)
+    atoms.set_cell(atoms.cell.array @ np.array([[1.01, 0.004, 0], [0, 0.995, 0.003], [0, 0, 1.002]]), scale_atoms=True)
+    f0, s0 = atoms.get_forces(), atoms.get_stress()
+    scale = np.abs(f0).max()
+    assert scale > 1 and np.abs(f0.sum(axis=0)).max() < 1e-12 * scale * len(atoms)
+    moved = [atoms.copy() for _ in range(3)]
+    moved[0].positions += [0.37, -1.91, 2.6]
+    moved[1].positions += [0.37, -1.91, 2.6]
+    moved[1].wrap()
+    moved[2].positions[5] += atoms.cell[0] - 2 * atoms.cell[2]
+    assert not np.allclose(moved[1].positions, moved[0].positions)  # the wrap moved nodes
+    for other in moved:
+        other.calc = MSMCalculator(atoms.calc.springs, material=atoms.calc.material)
+        assert np.allclose(other.get_forces(), f0, rtol=0, atol=1e-12 * scale)
+        assert np.allclose(other.get_stress(), s0, rtol=0, atol=1e-12 * np.abs(s0).max())
+    assert atoms.calc.arrays.shift_p3 is atoms.calc.springs.shift_p3  # in its images: the table as built
+    assert not np.array_equal(moved[2].calc.arrays.shift_p3, atoms.calc.springs.shift_p3)  # re-imaged
+
+
+def _two_pass_virial(atoms, springs, D):
+    """-(1/V) sum_p S_p L_p u u from the formulas of ase_msm.forces, in numpy, as a Voigt 6-vector."""
+    d_p3 = spring_vectors(atoms.positions, springs.pairs_p2, springs.shift_p3, atoms.cell.array)
+    L_p = np.linalg.norm(d_p3, axis=1)
+    a_p, b_p, L0_p = springs.pairs_p2[:, 0], springs.pairs_p2[:, 1], springs.rest_length_p
+    F_p = -springs.stiffness_p * (L_p - L0_p)
+    n, b_n = len(atoms), springs.degree_n
+    J_n = np.bincount(a_p, 0.5 * D * F_p * L0_p, n) + np.bincount(b_p, 0.5 * D * F_p * L0_p, n)
+    S_p = (1 - abs(D)) * F_p + (J_n[a_p] / b_n[a_p] + J_n[b_p] / b_n[b_p]) / L0_p
+    sigma = -np.einsum("p,pi,pj->ij", S_p / L_p, d_p3, d_p3) / atoms.get_volume()
+    return sigma[[0, 1, 2, 1, 0, 0], [0, 1, 2, 2, 2, 1]]
+
+
+@pytest.mark.parametrize("nu", [0.25, 0.4, -0.5])
+def test_periodic_stress_is_the_spring_virial_over_the_cell(periodic_net, nu):
+    atoms = _periodic_atoms(periodic_net, nu, "kL", jiggle=0.02, seed=1)
+    atoms.set_cell(atoms.cell * [1.01, 0.99, 1.02], scale_atoms=True)
+    expected = _two_pass_virial(atoms, atoms.calc.springs, atoms.calc.D)
+    assert np.allclose(atoms.get_stress(), expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+
+
+def test_pbc_must_match_the_spring_table(periodic_net, small_random):
+    free = small_random.atoms
+    free.calc = MSMCalculator(small_random.springs, D=0.0)
+    free.pbc = True
+    with pytest.raises(ValueError, match="pbc"):
+        free.get_forces()
+    periodic = _periodic_atoms(periodic_net)
+    periodic.pbc = False
+    with pytest.raises(ValueError, match="pbc"):
+        periodic.get_forces()
+
+
+@pytest.mark.parametrize("nu, optimizer", [(0.25, LBFGS), (0.25, FIRE), (0.4, FIRE)])
+def test_periodic_network_relaxes_under_frechet_cell_filter(periodic_net, nu, optimizer):
+    """From a 1 % strained and sheared cell back to zero stress and the built cell (lengths and
+    angles: the filter may leave a rigid rotation).  D != 0 with FIRE, which needs only forces.
+    One BLAS thread: the filter's 3 x 3 expm/logm calls crawl under a busy OpenBLAS pool."""
+    atoms = _periodic_atoms(periodic_net, nu, "k")
+    atoms.set_cell(atoms.cell.array @ np.array([[1.01, 0.005, 0], [0, 1.01, 0], [0, 0, 1.01]]), scale_atoms=True)
+    start = np.abs(atoms.get_stress()).max()
+    assert start > 1.0
+    with threadpool_limits(1):
+        assert optimizer(FrechetCellFilter(atoms, exp_cell_factor=1.0), logfile=None).run(fmax=1e-5, steps=1000)
+    assert np.abs(atoms.get_stress()).max() < 1e-5 * start
+    assert np.allclose(atoms.cell.cellpar(), [*PBOX, 90, 90, 90], rtol=0, atol=1e-4)
+
+
+def test_periodic_network_file_round_trips(periodic_net, tmp_path):
+    material, springs = _stiff(periodic_net, 0.4, "kL")
+    path = tmp_path / "periodic.npz"
+    periodic_net.save(path, D=material.D, springs=springs)
+    back = Network.load(path)
+    assert back.periodic and np.array_equal(back.positions, periodic_net.positions) and back.inner.all()
+    for name in ("pairs_p2", "stiffness_p", "rest_length_p", "shift_p3"):
+        assert np.array_equal(getattr(back.springs, name), getattr(springs, name))
+    atoms = ase.io.read(path)
+    assert atoms.pbc.all() and np.array_equal(atoms.cell.array, np.diag(PBOX)) and not atoms.constraints
+    reference = _periodic_atoms(periodic_net, 0.4, "kL")
+    atoms.positions += 0.01 * np.sin(np.arange(atoms.positions.size)).reshape(-1, 3)
+    reference.positions = atoms.positions
+    assert np.array_equal(atoms.get_forces(), reference.get_forces())
+    ase.io.write(tmp_path / "again.npz", atoms, format="msm-network")
+    again = Network.load(tmp_path / "again.npz")
+    assert np.array_equal(again.springs.shift_p3, springs.shift_p3) and again.periodic
+    sheared = atoms.copy()
+    sheared.calc = atoms.calc
+    sheared.set_cell(atoms.cell.array + [[0, 0.1, 0], [0, 0, 0], [0, 0, 0]])
+    with pytest.raises(ValueError, match="orthorhombic"):
+        ase.io.write(tmp_path / "sheared.npz", sheared, format="msm-network")
+
+
+def test_file_without_shifts_is_a_free_network(small_random, tmp_path):
+    """An older network file (no shifts, no periodic flag) loads as a free network."""
+    path = tmp_path / "free.npz"
+    small_random.save(path)
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files if k not in ("shifts", "periodic")}
+    np.savez(tmp_path / "old.npz", **arrays)
+    old = Network.load(tmp_path / "old.npz")
+    assert not old.periodic and np.array_equal(old.springs.pairs_p2, small_random.springs.pairs_p2)
+    assert not ase.io.read(tmp_path / "old.npz").pbc.any()
+
+
+def _lattice_stress(lattice, k1, k2, F):
+    """Stress of the periodic lattice (nn stiffness k1, nnn k2, D = 0) under the deformation gradient F."""
+    springs = lattice.springs.replace(stiffness=np.where(lattice.springs.rest_length_p < 1.2 * SPACING, k1, k2))
+    atoms = lattice.atoms
+    atoms.calc = MSMCalculator(springs, D=0.0)
+    atoms.set_cell(atoms.cell.array @ F.T, scale_atoms=True)
+    return atoms.get_stress()
+
+
+SPACING = 0.7
+
+
+def test_periodic_cubic_lattice_stress_is_analytic():
+    """nn springs k1 (length a), nnn springs k2 (a sqrt 2), D = 0, per node volume a^3:
+    sigma = (1/a^3) sum_p k_p dL_p L_p u u.  Uniform scaling by 1 + eps stretches every spring by
+    eps L0, so sigma_xx = eps (k1 + 4 k2) / (a (1 + eps)^2) exactly (3 nn springs per node give
+    k1 a^2, the 4 nnn ones off the yz plane 4 k2 2a^2 / 2).  Small strain: C11 = (k1 + 2 k2) / a,
+    C12 = C44 = k2 / a (Cauchy), K = (k1 + 4 k2) / (3 a); checked by central differences."""
+    lattice = cubic_lattice_network((4, 4, 5), spacing=SPACING, pbc=True)
+    k1, k2, a = 2.0, 0.6, SPACING
+    for eps in (1e-3, 0.02, -0.01):
+        s = _lattice_stress(lattice, k1, k2, np.eye(3) * (1 + eps))
+        assert np.allclose(s, eps * (k1 + 4 * k2) / (a * (1 + eps) ** 2) * np.array([1, 1, 1, 0, 0, 0]),
+                           rtol=1e-12, atol=1e-12)
+    h = 1e-6
+    def derivative(i, j):
+        E = np.zeros((3, 3))
+        E[i, j] = E[j, i] = h
+        return (_lattice_stress(lattice, k1, k2, np.eye(3) + E) - _lattice_stress(lattice, k1, k2, np.eye(3) - E)) / (2 * h)
+    assert np.allclose(derivative(0, 0), [(k1 + 2 * k2) / a, k2 / a, k2 / a, 0, 0, 0], rtol=1e-8, atol=1e-8)
+    assert np.allclose(derivative(1, 2) / 2, [0, 0, 0, k2 / a, 0, 0], rtol=1e-8, atol=1e-8)
