@@ -33,6 +33,9 @@ def check_positive(name, value):
     return value
 
 
+FMAX_FLOOR = 1e-14  # eV/Å: below this a force tolerance meets double precision's round-off and is never reached
+
+
 def check_box(box):
     """``box`` as three finite positive lengths (float64); ValueError naming it otherwise."""
     box = np.asarray(box, dtype=np.float64).reshape(-1)

@@ -15,7 +15,7 @@ from ase_msm.forces import spring_virials
 from ase_msm.hardy import HardyProbes
 from ase_msm.measures import deviation
 from ase_msm.scenes import OUTPUTS, Scene, SceneError, line_points, load_scene, run_scene, scene_from_dict
-from ase_msm.scenes.plan import describe, effects
+from ase_msm.scenes.plan import describe, effects, estimate
 from ase_msm.scenes.spec import sweep_points
 
 EXAMPLES = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "examples", "scenes", "*.toml")))
@@ -67,7 +67,9 @@ def test_example_scenes_load_and_plan(path):
 
 @pytest.mark.parametrize("key, value, message", [
     ("outputs", ["hardy_lines"], "outputs = .hardy_lines.: unknown output; the vocabulary is: " + ", ".join(OUTPUTS)),
-    ("stiffness", dict(variant="kL tune"), "stiffness.variant = 'kL tune': allowed values: k const, kL const"),
+    ("stiffness", dict(variant="kL tune"), 'stiffness.variant = "kL tune": allowed values: k const, kL const'),
+    ("network", dict(cutoff=True), "network.cutoff = true: "),  # TOML's spelling, not Python's True
+    ("solver", dict(fmax=1e-20), "solver.fmax = 1e-20: must be >= 1e-14"),
     ("load", dict(strian=0.1), "load.strian = 0.1: unknown key; allowed keys of \\[load\\]: kind, strain"),
     ("network", dict(cutoff=-1.0), "network.cutoff = -1.0: must be > 0"),
     ("material", dict(nu=0.5), "material.nu = 0.5"),
@@ -310,7 +312,20 @@ def test_example_scenes_run_on_a_small_network(name, box, tmp_path, monkeypatch)
     path = os.path.join(os.path.dirname(EXAMPLES[0]), f"{name}.toml")
     raw, scene = load_scene(path, sets=[f"network.box={box}"])
     results = run_sweep(raw, scene, path)
+    seen = set()
     for (_, sub), (_, report) in zip(sweep_points(raw, scene), results):
         assert report["effects"] == [e for e in effects(sub) if e not in report["cached"]]  # the plan, ran
+        # the sweep estimate charges exactly the effects the runner did not take from its cache
+        assert [name for name, seconds in estimate(sub, seen) if seconds > 0] == report["effects"]
         assert set(report["metrics"]) == set(scene.outputs)
         assert report.get("relaxation", {}).get("converged", True)
+
+
+def test_poisson_reports_the_nu_the_scene_set():
+    """nu_set is the scene's number, not the (C, D) round trip's 0.4000000000000001."""
+    from ase_msm.scenes import run_scene
+
+    report = run_scene(small(material=dict(nu=0.4), outputs=["poisson"],
+                             load=dict(kind="uniaxial", strain=-0.01, borders="fixed_x")))
+    poisson = report["metrics"]["poisson"]
+    assert poisson["nu_set"] == 0.4 and poisson["error"] == poisson["nu"] - 0.4
