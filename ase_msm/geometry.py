@@ -48,7 +48,8 @@ def spring_vectors(positions_n3, pairs_p2, shift_p3=None, cell=None) -> np.ndarr
 
 
 def _scaled(positions_n3, cell):
-    return np.linalg.solve(check_cell(cell, True).T, np.asarray(positions_n3, dtype=np.float64).T).T
+    """Scaled (fractional) coordinates s with x = s . cell."""
+    return np.asarray(positions_n3, dtype=np.float64) @ np.linalg.inv(check_cell(cell, True))
 
 
 def cell_images(positions_n3, cell) -> np.ndarray:
