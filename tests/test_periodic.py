@@ -13,6 +13,7 @@ from ase_msm.geometry import spring_vectors
 from ase_msm.network import spatial_order
 from ase_msm.pairs import periodic_pairs_within
 from ase_msm.rsa import GROWTH, PAPER_ATTEMPTS, random_points
+from ase_msm.springs import SpringTable
 
 BOX = np.array([2.6, 2.1, 1.9])  # small, not a cube
 
@@ -297,6 +298,9 @@ def test_periodic_network_file_round_trips(periodic_net, tmp_path):
     ase.io.write(tmp_path / "again.npz", atoms, format="msm-network")
     again = Network.load(tmp_path / "again.npz")
     assert np.array_equal(again.springs.shift_p3, springs.shift_p3) and again.periodic
+    with pytest.raises(ValueError, match="springs.periodic=False but the network has periodic=True"):
+        periodic_net.save(tmp_path / "mixed.npz", springs=SpringTable(springs.pairs_p2, 1.0, springs.rest_length_p,
+                                                                       n_nodes=len(periodic_net)))
     sheared = atoms.copy()
     sheared.calc = atoms.calc
     sheared.set_cell(atoms.cell.array + [[0, 0.1, 0], [0, 0, 0], [0, 0, 0]])
