@@ -7,14 +7,16 @@ the file (``Network.save(..., D=...)``, or written by ``write_msm_network``) and
 (plain springs) when the file has none; ``atoms.info["msm_D"]`` says which.
 ``write_msm_network(path, atoms)`` writes Atoms that carry an MSMCalculator back as a
 network file (reference positions = the atoms' positions; the calculator's spring table,
-stiffness included; ``info["msm_cutoff"]``, which ``Network.atoms`` / ``make_atoms`` set).  ASE finds both through the
+stiffness included, a periodic one with the shifts of those positions; ``info["msm_cutoff"]``, which ``Network.atoms`` / ``make_atoms`` set).  ASE finds both through the
 plugin in ``ase_msm.plugin``.
 """
 import numpy as np
 from ase import Atoms
 
 from .calculator import MSMCalculator
+from .geometry import nearest_shifts
 from .network import Network
+from .springs import SpringTable
 
 
 def read_msm_network(filename: str, index=None) -> Atoms:
@@ -39,9 +41,14 @@ def write_msm_network(filename: str, atoms: Atoms) -> None:
     if "msm_cutoff" not in atoms.info:
         raise ValueError("writing a network file needs atoms.info['msm_cutoff'] (the spring cutoff; "
                          "Network.atoms and Network.make_atoms set it)")
-    if atoms.calc.springs.periodic and not atoms.cell.orthorhombic:
-        raise ValueError(f"a periodic network file holds an orthorhombic box; the cell {atoms.cell.cellpar().round(6).tolist()} "
-                         "(lengths, angles) is sheared")
+    springs = atoms.calc.springs
+    if springs.periodic:
+        if not atoms.cell.orthorhombic:
+            raise ValueError(f"a periodic network file holds an orthorhombic box; the cell "
+                             f"{atoms.cell.cellpar().round(6).tolist()} (lengths, angles) is sheared")
+        # the shifts of the atoms' positions (after atoms.wrap(), say), as the calculator uses them
+        springs = SpringTable(springs.pairs_p2, springs.stiffness_p, springs.rest_length_p, springs.n_nodes,
+                              nearest_shifts(atoms.positions, springs.pairs_p2, atoms.cell.array), periodic=True)
     inner = atoms.get_array("inner").astype(bool) if "inner" in atoms.arrays else None
-    network = Network(atoms.positions, atoms.calc.springs, atoms.cell.lengths(), atoms.info["msm_cutoff"], inner)
+    network = Network(atoms.positions, springs, atoms.cell.lengths(), atoms.info["msm_cutoff"], inner)
     network.save(filename, overwrite=True, D=atoms.calc.D)

@@ -8,7 +8,7 @@ from ase.optimize import FIRE, LBFGS
 from scipy.spatial import cKDTree
 from threadpoolctl import threadpool_limits
 
-from ase_msm import Material, MSMCalculator, Network, cubic_lattice_network, random_network
+from ase_msm import Material, MSMCalculator, Network, cubic_lattice_network, random_network, results
 from ase_msm.geometry import spring_vectors
 from ase_msm.network import spatial_order
 from ase_msm.pairs import periodic_pairs_within
@@ -298,6 +298,13 @@ def test_periodic_network_file_round_trips(periodic_net, tmp_path):
     ase.io.write(tmp_path / "again.npz", atoms, format="msm-network")
     again = Network.load(tmp_path / "again.npz")
     assert np.array_equal(again.springs.shift_p3, springs.shift_p3) and again.periodic
+    atoms.positions += [0.0, 0.0, 2.9]  # nodes leave the cell; the file keeps them consistent after the wrap
+    atoms.wrap()
+    ase.io.write(tmp_path / "wrapped.npz", atoms, format="msm-network")
+    wrapped = Network.load(tmp_path / "wrapped.npz")
+    assert not np.array_equal(wrapped.springs.shift_p3, springs.shift_p3)
+    assert np.allclose(wrapped.springs.vectors(wrapped.positions, wrapped.cell),
+                       springs.vectors(reference.positions, reference.cell), rtol=0, atol=1e-12)
     with pytest.raises(ValueError, match="springs.periodic=False but the network has periodic=True"):
         periodic_net.save(tmp_path / "mixed.npz", springs=SpringTable(springs.pairs_p2, 1.0, springs.rest_length_p,
                                                                        n_nodes=len(periodic_net)))
@@ -306,6 +313,16 @@ def test_periodic_network_file_round_trips(periodic_net, tmp_path):
     sheared.set_cell(atoms.cell.array + [[0, 0.1, 0], [0, 0, 0], [0, 0, 0]])
     with pytest.raises(ValueError, match="orthorhombic"):
         ase.io.write(tmp_path / "sheared.npz", sheared, format="msm-network")
+
+
+def test_periodic_ase_db_row_round_trips(periodic_net, tmp_path):
+    material, springs = _stiff(periodic_net, 0.4, "kL")
+    atoms = _periodic_atoms(periodic_net, 0.4, "kL", jiggle=0.02)
+    atoms.wrap()
+    row_id = results.write_row(tmp_path / "p.db", periodic_net, springs, atoms, material=material)
+    net2, springs2, atoms2 = results.read_row(tmp_path / "p.db", row_id)
+    assert net2.periodic and atoms2.pbc.all() and np.array_equal(springs2.shift_p3, springs.shift_p3)
+    assert np.array_equal(atoms2.get_forces(), atoms.get_forces())
 
 
 def test_file_without_shifts_is_a_free_network(small_random, tmp_path):
