@@ -1,10 +1,16 @@
-"""Periodic pair search on the paper cube: ase_msm's cell list against matscipy's neighbour list.
+"""Periodic networks on the paper cube: the pair search against matscipy's, and free vs periodic costs.
 
-The scene: rsa.random_points((10, 10, 10), 0.46, seed=1, pbc=True) (the paper's rule, 10^4
-rejections), cutoff 0.885.  Rows: ``pairs.periodic_pairs_within`` (sorted i < j table with
+Table 1, the scene rsa.random_points((10, 10, 10), 0.46, seed=1, pbc=True) (the paper's rule,
+10^4 rejections), cutoff 0.885.  Rows: ``pairs.periodic_pairs_within`` (sorted i < j table with
 int8 shifts), ``pairs.pairs_within`` on the same points as a free body (the reference cost),
 matscipy's ``neighbour_list("ijdS")`` as it comes (both directions, unsorted) and reduced to
-the same sorted i < j table.  Best of --repeat, times relative to the periodic cell list.
+the same sorted i < j table.  Times relative to the periodic cell list.
+
+Table 2, free against periodic paper cubes (seed 1): node counts and RSA time for both stopping
+rules, springs per inner node at ``attempts=40``, one ``KernelPass`` (D != 0, nu = 0.4) and one
+``atoms.get_forces()`` after a small move, and the calculator's re-imaging steps
+(``geometry.cell_images`` every pass, ``geometry.nearest_shifts`` when a node changed image).
+Best of --repeat.
 
 Run: python benchmarks/bench_periodic.py [--repeat 7]
 Threads: OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 (set here).
@@ -19,8 +25,11 @@ for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "NUMBA_NUM_THREADS", "M
 import numpy as np  # noqa: E402
 from matscipy.neighbours import neighbour_list  # noqa: E402
 
+from ase_msm import Material, MSMCalculator, random_network  # noqa: E402
+from ase_msm.forces import KernelPass  # noqa: E402
+from ase_msm.geometry import cell_images, nearest_shifts  # noqa: E402
 from ase_msm.pairs import pairs_within, periodic_pairs_within  # noqa: E402
-from ase_msm.rsa import random_points  # noqa: E402
+from ase_msm.rsa import PAPER_ATTEMPTS, random_points  # noqa: E402
 
 CUTOFF = 0.885
 
@@ -41,6 +50,38 @@ def _matscipy_sorted(x_n3, box):
     i, j, d, shift = i[keep], j[keep], d[keep], shift[keep]
     order = np.lexsort((j, i))
     return np.c_[i[order], j[order]], d[order], shift[order]
+
+
+def _free_and_periodic(repeat):
+    """Table 2: (quantity, free, periodic) rows."""
+    box, rows = (10.0,) * 3, []
+    for rule, kwargs in (("max_rejections", {}), ("attempts=40", {"attempts": PAPER_ATTEMPTS})):
+        built = [random_points(box, 0.46, seed=1, pbc=pbc, **kwargs) for pbc in (False, True)]
+        rows.append((f"nodes, {rule}", *[f"{len(x)}" for x in built]))
+        seconds = [_best(lambda p=pbc: random_points(box, 0.46, seed=1, pbc=p, **kwargs), repeat) for pbc in (False, True)]
+        rows.append((f"RSA {rule} (ms)", *[f"{t * 1e3:.0f}" for t in seconds]))
+    material, rng = Material(K=100.0, nu=0.4), np.random.default_rng(0)
+    nets = [random_network(box, seed=1, attempts=PAPER_ATTEMPTS, pbc=pbc) for pbc in (False, True)]
+    rows.append(("springs per inner node, attempts=40", *[f"{net.springs_per_inner_node:.2f}" for net in nets]))
+    passes, calls = [], []
+    for net in nets:
+        atoms = net.atoms
+        atoms.calc = MSMCalculator(net.with_stiffness(material), material=material)
+        cell = atoms.cell.array if net.periodic else None
+        passes.append(_best(lambda: KernelPass(net.positions, atoms.calc.arrays, cell=cell), repeat))
+        x0 = atoms.positions.copy()
+
+        def moved_forces():
+            atoms.positions = x0 + 1e-4 * rng.standard_normal(x0.shape)
+            atoms.get_forces()
+        calls.append(_best(moved_forces, repeat))
+    rows.append(("KernelPass, D != 0 (ms)", *[f"{t * 1e3:.2f}" for t in passes]))
+    rows.append(("get_forces after a move (ms)", *[f"{t * 1e3:.2f}" for t in calls]))
+    x_n3, pairs_p2, cell = nets[1].positions, nets[1].springs.pairs_p2, nets[1].cell
+    rows.append(("cell_images, every pass (ms)", "-", f"{_best(lambda: cell_images(x_n3, cell), repeat) * 1e3:.3f}"))
+    rows.append(("nearest_shifts, on an image change (ms)", "-",
+                 f"{_best(lambda: nearest_shifts(x_n3, pairs_p2, cell), repeat) * 1e3:.2f}"))
+    return rows
 
 
 def main():
@@ -65,6 +106,9 @@ def main():
         seconds = _best(function, args.repeat)
         base = base or seconds
         print(f"{name:40s} {seconds * 1e3:8.2f} {seconds / base:6.2f}")
+    print(f"\n{'paper cube 10^3, seed 1':42s} {'free':>8s} {'periodic':>9s}")
+    for name, free, periodic in _free_and_periodic(args.repeat):
+        print(f"{name:42s} {free:>8s} {periodic:>9s}")
 
 
 if __name__ == "__main__":
