@@ -266,7 +266,7 @@ def test_pbc_must_match_the_spring_table(periodic_net, small_random):
         periodic.get_forces()
 
 
-@pytest.mark.parametrize("nu, optimizer", [(0.25, LBFGS), (0.25, FIRE), (0.4, FIRE)])
+@pytest.mark.parametrize("nu, optimizer", [(0.25, LBFGS), (0.4, FIRE), (-0.5, FIRE)])
 def test_periodic_network_relaxes_under_frechet_cell_filter(periodic_net, nu, optimizer):
     """From a 1 % strained and sheared cell back to zero stress and the built cell (lengths and
     angles: the filter may leave a rigid rotation).  D != 0 with FIRE, which needs only forces.
