@@ -35,7 +35,7 @@ from scipy.spatial import cKDTree
 from .calculator import msm_calculator
 from .checks import finite_points
 from .forces import VOIGT_I, VOIGT_J, virial_rows
-from .geometry import check_cell, spring_midpoints, spring_vectors
+from .geometry import check_cell, nearest_shifts, spring_midpoints, spring_vectors
 
 RADIUS_FACTOR = 1.5  # the paper's probe radius, 1.5 <L>
 MEASURES = ("small", "green")
@@ -215,11 +215,13 @@ class HardyProbes:
                              f"{count} springs that do not span three directions; the strain fit is singular")
 
     def _vectors(self, positions_n3, cell=None):
-        """The touched springs' vectors (T, 3) at ``positions_n3`` (and ``cell``)."""
+        """The touched springs' vectors (T, 3) at ``positions_n3`` (and ``cell``; periodic springs
+        through the nearest images of their nodes, as the calculator forms them: wrapping changes nothing)."""
         x = finite_points(positions_n3)
         if x.shape != self.reference_positions_n3.shape:
             raise ValueError(f"positions have shape {x.shape}, the reference {self.reference_positions_n3.shape}")
-        return spring_vectors(x, self._pairs_t2, self._shift_t3, cell)
+        shift_t3 = None if self._shift_t3 is None else nearest_shifts(x, self._pairs_t2, cell)
+        return spring_vectors(x, self._pairs_t2, shift_t3, cell)
 
     def _fit(self, moment_m9):
         # F A = G with A symmetric  <=>  A F^T = G^T
@@ -275,7 +277,8 @@ def hardy_stresses(atoms, radius: float | None = None) -> np.ndarray:
     springs = msm_calculator(atoms, "Hardy stress needs").springs
     if radius is None:
         radius = default_radius(springs.rest_length_p)
-    return HardyProbes(atoms.positions, atoms.positions, springs.pairs_p2, radius, springs.shift_p3,
+    shift_p3 = None if not springs.periodic else nearest_shifts(atoms.positions, springs.pairs_p2, atoms.cell.array)
+    return HardyProbes(atoms.positions, atoms.positions, springs.pairs_p2, radius, shift_p3,
                        atoms.cell.array).stress(atoms)
 
 

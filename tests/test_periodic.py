@@ -10,6 +10,7 @@ from threadpoolctl import threadpool_limits
 
 from ase_msm import Material, MSMCalculator, Network, cubic_lattice_network, random_network, results
 from ase_msm.geometry import spring_vectors
+from ase_msm.hardy import hardy_stresses, node_probes
 from ase_msm.network import spatial_order
 from ase_msm.pairs import periodic_pairs_within
 from ase_msm.rsa import GROWTH, PAPER_ATTEMPTS, random_points
@@ -231,6 +232,19 @@ def test_periodic_forces_sum_to_zero_and_ignore_images(periodic_net, nu):
         assert np.allclose(other.get_stress(), s0, rtol=0, atol=1e-12 * np.abs(s0).max())
     assert atoms.calc.arrays.shift_p3 is atoms.calc.springs.shift_p3  # in its images: the table as built
     assert not np.array_equal(moved[2].calc.arrays.shift_p3, atoms.calc.springs.shift_p3)  # re-imaged
+
+
+def test_hardy_stress_and_strain_ignore_wrapping(periodic_net):
+    atoms = _periodic_atoms(periodic_net, 0.4, "kL", jiggle=0.03, seed=2)
+    probes = node_probes(periodic_net)
+    sigma, eps = probes.stress(atoms), probes.strain(atoms.positions, cell=atoms.cell.array)
+    wrapped = atoms.copy()
+    wrapped.positions += [1.3, 0.0, -0.7]
+    wrapped.wrap()
+    wrapped.calc = MSMCalculator(atoms.calc.springs, material=atoms.calc.material)
+    assert np.allclose(probes.stress(wrapped), sigma, rtol=0, atol=1e-12 * np.abs(sigma).max())
+    assert np.allclose(probes.strain(wrapped.positions, cell=wrapped.cell.array), eps, rtol=0, atol=1e-12)
+    assert np.allclose(hardy_stresses(wrapped), hardy_stresses(atoms), rtol=0, atol=1e-10 * np.abs(sigma).max())
 
 
 def _two_pass_virial(atoms, springs, D):
