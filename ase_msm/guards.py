@@ -22,7 +22,16 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .geometry import nearest_shifts, spring_vectors
 from .solve import allowed_projectors
+
+
+def _now(springs, positions_n3, cell):
+    """The spring vectors now: a periodic table's through the nearest images of their nodes, as the
+    calculator forms them (so wrapped positions give the same answer)."""
+    if not springs.periodic:
+        return springs.vectors(positions_n3)
+    return spring_vectors(positions_n3, springs.pairs_p2, nearest_shifts(positions_n3, springs.pairs_p2, cell), cell)
 
 
 def _node_sums_n33(springs, u_p3, v_p3):
@@ -37,7 +46,7 @@ def _node_sums_n33(springs, u_p3, v_p3):
 def local_deformation(springs, reference_n3, positions_n3, reference_cell=None, cell=None):
     """Per-node least-squares deformation gradients F_n (n, 3, 3), and the mask of nodes whose springs span 3D
     (the cells: a periodic table's, at the reference and now)."""
-    return _local_deformation(springs, springs.vectors(reference_n3, reference_cell), springs.vectors(positions_n3, cell))
+    return _local_deformation(springs, springs.vectors(reference_n3, reference_cell), _now(springs, positions_n3, cell))
 
 
 def _local_deformation(springs, d0_p3, d_p3):
@@ -50,7 +59,7 @@ def _local_deformation(springs, d0_p3, d_p3):
 def inverted_springs(springs, reference_n3, positions_n3, reference_cell=None, cell=None):
     """Bool mask of springs turned inside out relative to ``reference_n3`` (module docstring)."""
     d0_p3 = springs.vectors(reference_n3, reference_cell)
-    d_p3 = springs.vectors(positions_n3, cell)
+    d_p3 = _now(springs, positions_n3, cell)
     F_n33, full_n = _local_deformation(springs, d0_p3, d_p3)
     a_p, b_p = springs.pairs_p2[:, 0], springs.pairs_p2[:, 1]
     flipped_n = full_n & (np.linalg.det(F_n33) <= 0)

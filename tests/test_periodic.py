@@ -10,6 +10,7 @@ from threadpoolctl import threadpool_limits
 
 from ase_msm import Material, MSMCalculator, Network, cubic_lattice_network, random_network, results
 from ase_msm.geometry import spring_vectors
+from ase_msm.guards import inverted_springs, local_deformation
 from ase_msm.hardy import hardy_stresses, node_probes
 from ase_msm.network import spatial_order
 from ase_msm.pairs import periodic_pairs_within
@@ -245,6 +246,18 @@ def test_hardy_stress_and_strain_ignore_wrapping(periodic_net):
     assert np.allclose(probes.stress(wrapped), sigma, rtol=0, atol=1e-12 * np.abs(sigma).max())
     assert np.allclose(probes.strain(wrapped.positions, cell=wrapped.cell.array), eps, rtol=0, atol=1e-12)
     assert np.allclose(hardy_stresses(wrapped), hardy_stresses(atoms), rtol=0, atol=1e-10 * np.abs(sigma).max())
+
+
+def test_guards_ignore_wrapping(periodic_net):
+    atoms = _periodic_atoms(periodic_net, 0.25, jiggle=0.05, seed=4)
+    atoms.positions[7] = atoms.positions[12]  # two nodes on top of each other: their springs fold
+    x, cell = periodic_net.positions, periodic_net.cell
+    flipped = inverted_springs(periodic_net.springs, x, atoms.positions, cell, cell)
+    F_n33, _ = local_deformation(periodic_net.springs, x, atoms.positions, cell, cell)
+    atoms.positions += [0.0, 2.5, 0.0]
+    atoms.wrap()
+    assert flipped.any() and np.array_equal(inverted_springs(periodic_net.springs, x, atoms.positions, cell, cell), flipped)
+    assert np.allclose(local_deformation(periodic_net.springs, x, atoms.positions, cell, cell)[0], F_n33, atol=1e-12)
 
 
 def _two_pass_virial(atoms, springs, D):
