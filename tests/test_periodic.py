@@ -16,6 +16,7 @@ from ase_msm.network import spatial_order
 from ase_msm.pairs import periodic_pairs_within
 from ase_msm.rsa import GROWTH, PAPER_ATTEMPTS, random_points
 from ase_msm.springs import SpringTable
+from ase_msm.tuning import probe_nodes
 
 BOX = np.array([2.6, 2.1, 1.9])  # small, not a cube
 
@@ -184,6 +185,7 @@ def test_periodic_network_springs_are_the_minimum_image_pairs(periodic_net):
     assert np.allclose(np.linalg.norm(d_p3, axis=1), springs.rest_length_p, rtol=0, atol=1e-14)
     atoms = periodic_net.atoms
     assert atoms.pbc.all() and np.array_equal(atoms.cell.array, np.diag(box)) and not atoms.constraints
+    assert probe_nodes(periodic_net, 1.3).all()  # probes see across the boundary: no border to keep off
     lo, hi = periodic_net.bulk_region()
     assert np.array_equal(lo, np.zeros(3)) and np.array_equal(hi, box) and periodic_net.bulk_springs().all()
     with pytest.raises(ValueError, match=r"cutoff=1.6 must be below half the periodic box \(3.6, 3.2, 3.0\)"):

@@ -161,7 +161,10 @@ def kl_tune(network, springs, material=None, *, D=None, eps=EPS, clamp=CLAMP, ta
 
 
 def probe_nodes(network, radius):
-    """Inner nodes whose probe sphere of ``radius`` lies inside the box."""
+    """Inner nodes whose probe sphere of ``radius`` lies inside the box (periodic: every node, as
+    the probes see the springs' periodic images)."""
+    if network.periodic:
+        return network.inner.copy()
     return network.inner & inner_mask(network.positions, network.box, radius)
 
 
