@@ -60,9 +60,20 @@ def cell_images(positions_n3, cell) -> np.ndarray:
 def nearest_shifts(positions_n3, pairs_p2, cell) -> np.ndarray:
     """Each spring's cell shift to the nearest image of b seen from a (scaled coordinates:
     S_p = -rint(s_b - s_a)), int8 (P, 3); the table's own shifts while no node has left the
-    image it was built in, for springs shorter than half the cell."""
-    s_n3 = _scaled(positions_n3, cell)
-    return (-np.rint(s_n3[pairs_p2[:, 1]] - s_n3[pairs_p2[:, 0]])).astype(SHIFT_DTYPE)
+    image it was built in.  ValueError if a spring is not shorter than half the cell's
+    smallest width (then its nearest image is not the rounded one, or not unique)."""
+    cell_33 = check_cell(cell, True)
+    s_n3 = _scaled(positions_n3, cell_33)
+    r_p3 = s_n3[pairs_p2[:, 1]] - s_n3[pairs_p2[:, 0]]
+    shift_p3 = -np.rint(r_p3)
+    L_p = np.linalg.norm((r_p3 + shift_p3) @ cell_33, axis=1)
+    faces = np.linalg.norm(np.cross(cell_33[[1, 2, 0]], cell_33[[2, 0, 1]]), axis=1)
+    half_width = 0.5 * abs(np.linalg.det(cell_33)) / faces.max()
+    if L_p.size and L_p.max() >= half_width:
+        p = int(np.argmax(L_p))
+        raise ValueError(f"spring {p} (nodes {tuple(pairs_p2[p].tolist())}) is {L_p[p]:.4g} long, not shorter than half "
+                         f"the cell's smallest width ({half_width:.4g}): its periodic image is ambiguous")
+    return shift_p3.astype(SHIFT_DTYPE)
 
 
 def spring_midpoints(positions_n3, pairs_p2, shift_p3=None, cell=None) -> np.ndarray:

@@ -251,15 +251,27 @@ def test_hardy_stress_and_strain_ignore_wrapping(periodic_net):
 
 
 def test_guards_ignore_wrapping(periodic_net):
-    atoms = _periodic_atoms(periodic_net, 0.25, jiggle=0.05, seed=4)
-    atoms.positions[7] = atoms.positions[12]  # two nodes on top of each other: their springs fold
+    atoms = _periodic_atoms(periodic_net, 0.25, jiggle=0.01, seed=4)
     x, cell = periodic_net.positions, periodic_net.cell
+    p = int(np.argmin(periodic_net.springs.rest_length_p))  # node a jumps over node b: spring p turns inside out
+    atoms.positions[periodic_net.springs.pairs_p2[p, 0]] += 1.2 * periodic_net.springs.vectors(x, cell)[p]
     flipped = inverted_springs(periodic_net.springs, x, atoms.positions, cell, cell)
     F_n33, _ = local_deformation(periodic_net.springs, x, atoms.positions, cell, cell)
     atoms.positions += [0.0, 2.5, 0.0]
     atoms.wrap()
     assert flipped.any() and np.array_equal(inverted_springs(periodic_net.springs, x, atoms.positions, cell, cell), flipped)
     assert np.allclose(local_deformation(periodic_net.springs, x, atoms.positions, cell, cell)[0], F_n33, atol=1e-12)
+
+
+def test_a_spring_across_half_the_cell_raises(periodic_net):
+    """Re-imaging needs springs shorter than half the cell: a node thrown half a box away says so."""
+    atoms = _periodic_atoms(periodic_net)
+    atoms.get_forces()
+    node = int(np.argmax(atoms.positions[:, 0]))
+    atoms.positions[node, 0] += 0.5 * PBOX[0]  # leaves the cell: its springs get re-imaged
+    with pytest.raises(ValueError, match=r"spring \d+ \(nodes \(\d+, \d+\)\) is .* long, not shorter than half the cell's "
+                                         r"smallest width \(1.5\): its periodic image is ambiguous"):
+        atoms.get_forces()
 
 
 def _two_pass_virial(atoms, springs, D):
