@@ -14,7 +14,7 @@ from ase.calculators.calculator import Calculator, PropertyNotImplementedError, 
 
 from .checks import check_open, check_positive
 from .forces import KernelPass, SpringArrays, spring_virials
-from .geometry import cell_images, nearest_shifts
+from .geometry import follow_images
 from .jacobian import Linearisation
 from .material import D_RANGE, Material
 from .plugin import register_calculator
@@ -71,7 +71,7 @@ class MSMCalculator(Calculator):
     discard_results_on_any_change = True
     nolabel = True
     _pass = None  # the last KernelPass, valid for self.atoms
-    _images = None  # a periodic table's node cell images at the last re-imaging (``_follow_images``)
+    _images = None  # a periodic table's node cell images at the last pass (``geometry.follow_images``)
     _springs_wanted = False  # the next pass stores S_p and L_p (kernel_pass(springs=True))
     threaded = False  # True: forces on numba's threads (benchmarks/peers.py --threads; docs/performance.md)
 
@@ -219,8 +219,11 @@ class MSMCalculator(Calculator):
         if len(self.atoms) != self.springs.n_nodes:
             raise ValueError(f"atoms has {len(self.atoms)} nodes but the spring table is for {self.springs.n_nodes}")
         cell = self.spring_cell(self.atoms)
-        if cell is not None:
-            self._follow_images(self.atoms.positions, cell)
+        if cell is not None:  # periodic springs through the nearest images of their nodes
+            shift_p3 = self.arrays.shift_p3
+            self._images, new_p3 = follow_images(self.atoms.positions, self.springs.pairs_p2, cell, self._images, shift_p3)
+            if new_p3 is not shift_p3:
+                self._arrays = self.arrays.with_shifts(new_p3)
         last = KernelPass(self.atoms.positions, self.arrays, self.min_length_ratio, node_virials, self.threaded, cell,
                           self._springs_wanted)
         last.check_finite()
@@ -232,16 +235,6 @@ class MSMCalculator(Calculator):
                 f"{L_p[p] / self.arrays.L0_p[p]:.3g} of its rest length; below min_length_ratio={self.min_length_ratio}")
         self._pass = last
         return last
-
-    def _follow_images(self, positions_n3, cell):
-        """A periodic table's springs through the nearest images of their nodes (``geometry``):
-        re-imaged when a node has changed cell image since the last pass (``atoms.wrap()``)."""
-        images_n3 = cell_images(positions_n3, cell)
-        if self._images is None or not np.array_equal(images_n3, self._images):
-            shift_p3 = nearest_shifts(positions_n3, self.springs.pairs_p2, cell)
-            if not np.array_equal(shift_p3, self.arrays.shift_p3):
-                self._arrays = self.arrays.with_shifts(shift_p3)
-            self._images = images_n3
 
     def spring_cell(self, atoms):
         """The cell the springs live in (None for a free table); atoms.pbc must match the table."""

@@ -11,9 +11,9 @@ kernel and the Jacobian (with ``periodic`` a compile-time constant, a free body 
 shifts).  Wrapping a node into the cell moves it by a lattice vector and changes its
 springs' shifts by the opposite amount, so a periodic body's springs are those of its
 table, not of the current minimum image: the spring table is the topology.  The
-calculator re-images them (``nearest_shifts``: each spring through the nearest image of
-its nodes, as MD codes treat bonds) whenever a node has changed cell image
-(``cell_images``), so ``atoms.wrap()`` or a node moved by a lattice vector changes
+calculator re-images them (``follow_images``, ``nearest_shifts``: each spring through the
+nearest image of its nodes, as MD codes treat bonds) whenever a node has changed cell image
+(``cell_images``; only that node's springs), so ``atoms.wrap()`` or a node moved by a lattice vector changes
 nothing; this needs every spring shorter than half the cell (true for a network built
 with cutoff < box / 2 until a spring stretches to half the box).
 """
@@ -65,15 +65,17 @@ def nearest_shifts(positions_n3, pairs_p2, cell) -> np.ndarray:
     cell_33 = check_cell(cell, True)
     s_n3 = _scaled(positions_n3, cell_33)
     r_p3 = s_n3[pairs_p2[:, 1]] - s_n3[pairs_p2[:, 0]]
-    shift_p3 = -np.rint(r_p3)
-    L_p = np.linalg.norm((r_p3 + shift_p3) @ cell_33, axis=1)
+    shift_p3 = np.rint(r_p3)
+    r_p3 -= shift_p3
+    d_p3 = r_p3 @ cell_33
+    L2_p = np.einsum("pi,pi->p", d_p3, d_p3)
     faces = np.linalg.norm(np.cross(cell_33[[1, 2, 0]], cell_33[[2, 0, 1]]), axis=1)
     half_width = 0.5 * abs(np.linalg.det(cell_33)) / faces.max()
-    if L_p.size and L_p.max() >= half_width:
-        p = int(np.argmax(L_p))
-        raise ValueError(f"spring {p} (nodes {tuple(pairs_p2[p].tolist())}) is {L_p[p]:.4g} long, not shorter than half "
-                         f"the cell's smallest width ({half_width:.4g}): its periodic image is ambiguous")
-    return shift_p3.astype(SHIFT_DTYPE)
+    if L2_p.size and L2_p.max() >= half_width**2:
+        p = int(np.argmax(L2_p))
+        raise ValueError(f"spring {p} (nodes {tuple(pairs_p2[p].tolist())}) is {np.sqrt(L2_p[p]):.4g} long, not shorter "
+                         f"than half the cell's smallest width ({half_width:.4g}): its periodic image is ambiguous")
+    return (-shift_p3).astype(SHIFT_DTYPE)
 
 
 def spring_midpoints(positions_n3, pairs_p2, shift_p3=None, cell=None) -> np.ndarray:
@@ -85,6 +87,24 @@ def spring_midpoints(positions_n3, pairs_p2, shift_p3=None, cell=None) -> np.nda
         return mid_p3
     fractional_p3 = _scaled(mid_p3, cell)
     return (fractional_p3 - np.floor(fractional_p3)) @ check_cell(cell, True)
+
+
+def follow_images(positions_n3, pairs_p2, cell, images_n3=None, shift_p3=None):
+    """(the nodes' cell images, the springs' shifts) at ``positions_n3``: every spring through
+    the nearest image when ``images_n3`` (those of the last call) is None, else only the springs
+    of the nodes whose image changed, the others keeping ``shift_p3``; ``shift_p3`` itself
+    when no shift changed."""
+    now_n3 = cell_images(positions_n3, cell)
+    if images_n3 is None:
+        new_p3 = nearest_shifts(positions_n3, pairs_p2, cell)
+    else:
+        moved_n = np.any(now_n3 != images_n3, axis=1)
+        if not moved_n.any():
+            return now_n3, shift_p3
+        p = np.flatnonzero(moved_n[pairs_p2[:, 0]] | moved_n[pairs_p2[:, 1]])
+        new_p3 = np.array(shift_p3)
+        new_p3[p] = nearest_shifts(positions_n3, pairs_p2[p], cell)
+    return now_n3, (shift_p3 if shift_p3 is not None and np.array_equal(new_p3, shift_p3) else new_p3)
 
 
 @numba.njit(inline="always")

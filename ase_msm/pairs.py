@@ -7,10 +7,11 @@ a pair's integer cell shift S (ASE/matscipy convention, x_b - x_a + S * box = th
 vector) is the minimum image's.  With cutoff < box / 2 every pair has one image.
 
 Why not matscipy's ``neighbour_list("ijdS", ...)`` for the periodic box: on the paper cube
-(10^3, cutoff 0.885, 6,500 nodes, one thread, best of 7) it takes 1.3-1.5x as long as this
-pass and returns both directions of every pair unsorted; reduced to the sorted i < j table
-that this pass writes directly it takes 1.7-2.0x as long (``benchmarks/bench_periodic.py``
-prints the comparison).  And the free and periodic networks share one code path.
+(10^3, cutoff 0.885, 6,500 nodes, one thread, best of 5-7, five runs on a shared machine) it
+takes 1.1-1.5x as long as this pass and returns both directions of every pair unsorted;
+reduced to the sorted i < j table that this pass writes directly (the same table) 1.1-2.0x
+(``benchmarks/bench_periodic.py`` prints the comparison).  And the free and periodic networks
+share one code path.
 """
 import numba
 import numpy as np

@@ -9,7 +9,7 @@ from scipy.spatial import cKDTree
 from threadpoolctl import threadpool_limits
 
 from ase_msm import Material, MSMCalculator, Network, cubic_lattice_network, random_network, results
-from ase_msm.geometry import spring_vectors
+from ase_msm.geometry import nearest_shifts, spring_vectors
 from ase_msm.guards import inverted_springs, local_deformation
 from ase_msm.hardy import hardy_stresses, node_probes
 from ase_msm.network import spatial_order
@@ -234,6 +234,11 @@ def test_periodic_forces_sum_to_zero_and_ignore_images(periodic_net, nu):
         assert np.allclose(other.get_forces(), f0, rtol=0, atol=1e-12 * scale)
         assert np.allclose(other.get_stress(), s0, rtol=0, atol=1e-12 * np.abs(s0).max())
     assert atoms.calc.arrays.shift_p3 is atoms.calc.springs.shift_p3  # in its images: the table as built
+    atoms.positions[5] += atoms.cell[1]  # the same calculator: only node 5's springs are re-imaged
+    atoms.wrap()
+    assert np.allclose(atoms.get_forces(), f0, rtol=0, atol=1e-12 * scale)
+    assert np.array_equal(atoms.calc.arrays.shift_p3, nearest_shifts(atoms.positions, atoms.calc.springs.pairs_p2,
+                                                                      atoms.cell.array))
     assert not np.array_equal(moved[2].calc.arrays.shift_p3, atoms.calc.springs.shift_p3)  # re-imaged
 
 
