@@ -14,6 +14,7 @@ from ase.calculators.calculator import Calculator, PropertyNotImplementedError, 
 
 from .checks import check_open, check_positive
 from .forces import KernelPass, SpringArrays, spring_virials
+from .geometry import follow_images
 from .jacobian import Linearisation
 from .material import D_RANGE, Material
 from .plugin import register_calculator
@@ -53,6 +54,11 @@ class MSMCalculator(Calculator):
     row; ``todict(springs=True)`` adds the table, and ``MSMCalculator(**calc.todict(springs=True))``
     rebuilds the same calculator.
 
+    A periodic table (``atoms.pbc`` must be True, the cell is the atoms') has its springs
+    formed through the nearest images of their nodes, so ``atoms.wrap()`` or a node moved
+    by a lattice vector changes nothing (``ase_msm.geometry``); ``calc.arrays`` then
+    carries the current shifts, ``calc.springs`` those it was built with.
+
     Properties: energy (= free_energy), forces, stress (virial over the volume, ASE
     sign: tension positive, Voigt xx yy zz yz xz xy) and stresses (each spring's
     virial split half to each node, over the same volume, so they sum to stress).
@@ -65,6 +71,7 @@ class MSMCalculator(Calculator):
     discard_results_on_any_change = True
     nolabel = True
     _pass = None  # the last KernelPass, valid for self.atoms
+    _images = None  # a periodic table's node cell images at the last pass (``geometry.follow_images``)
     _springs_wanted = False  # the next pass stores S_p and L_p (kernel_pass(springs=True))
     threaded = False  # True: forces on numba's threads (benchmarks/peers.py --threads; docs/performance.md)
 
@@ -108,7 +115,7 @@ class MSMCalculator(Calculator):
             raise ValueError("give exactly one of material= or D=")
         changed = super().set(**kwargs)
         if changed:
-            self._arrays = None
+            self._arrays = self._images = None
             self._pass = None
         return changed
 
@@ -211,8 +218,14 @@ class MSMCalculator(Calculator):
         self._pass = None  # no stale pass survives an error below
         if len(self.atoms) != self.springs.n_nodes:
             raise ValueError(f"atoms has {len(self.atoms)} nodes but the spring table is for {self.springs.n_nodes}")
-        last = KernelPass(self.atoms.positions, self.arrays, self.min_length_ratio, node_virials, self.threaded,
-                          self.spring_cell(self.atoms), self._springs_wanted)
+        cell = self.spring_cell(self.atoms)
+        if cell is not None:  # periodic springs through the nearest images of their nodes
+            shift_p3 = self.arrays.shift_p3
+            self._images, new_p3 = follow_images(self.atoms.positions, self.springs.pairs_p2, cell, self._images, shift_p3)
+            if new_p3 is not shift_p3:
+                self._arrays = self.arrays.with_shifts(new_p3)
+        last = KernelPass(self.atoms.positions, self.arrays, self.min_length_ratio, node_virials, self.threaded, cell,
+                          self._springs_wanted)
         last.check_finite()
         if last.n_collapsed:
             L_p = last.L_p

@@ -123,7 +123,7 @@ def _prestrain(network, springs, D, options):
     a periodic table)."""
     prestrain = Prestrain(network, springs, D, options.eps)
     S0_p = prestrain.response(np.asarray(springs.stiffness_p))[1]
-    bulk_p = np.ones(len(springs), bool) if springs.periodic else network.bulk_springs()  # no surface
+    bulk_p = network.bulk_springs()  # periodic: all springs
     lever_p = prestrain.L_p * bulk_p
     keep_c = _stress_weights(prestrain, lever_p) if options.keep_modulus else None
     trace0 = _vdot(S0_p, lever_p)
@@ -178,9 +178,9 @@ def kl_tune(network, springs, material=None, *, D=None, eps=EPS, clamp=CLAMP, ta
 
 
 def probe_nodes(network, radius):
-    """Inner nodes whose probe sphere of ``radius`` lies inside the box; on a periodic
-    network (no surface, probes see the springs' periodic images) every inner node."""
-    if network.springs.periodic:
+    """Inner nodes whose probe sphere of ``radius`` lies inside the box (periodic: every node, as
+    the probes see the springs' periodic images)."""
+    if network.periodic:
         return network.inner.copy()
     return network.inner & inner_mask(network.positions, network.box, radius)
 
