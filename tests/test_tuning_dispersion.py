@@ -145,3 +145,21 @@ def test_the_tuned_bulk_keeps_its_stress_on_relaxation(nu):
         bulk = run_scene(scene)["metrics"]["bulk_stress"]
         ratio[variant] = bulk["mean_diagonal"] / bulk["mean_diagonal_scaled"]
     assert abs(ratio["kL-tune"] - 1) < 0.005 < 0.05 < 1 - ratio["kL const"]
+
+
+def test_a_tuned_periodic_network_keeps_its_bulk_stress_on_relaxation(periodic4):
+    """Cell and nodes scaled by 1.01, relaxed at fixed cell, nu = 0.45: kL-tune's stress stays
+    (measured 1.0044 of the scaled value), kL const's drops (0.815)."""
+    from ase_msm import MSMCalculator
+    from ase_msm.solve import MSMNewton
+    material = Material(K=100.0, nu=0.45)
+    start, _ = tuning.kl_const(periodic4, material)
+    ratio = {}
+    for name, table in (("kL const", start), ("kL-tune", tuning.kl_tune(periodic4, start, material)[0])):
+        atoms = periodic4.make_atoms()
+        atoms.calc = MSMCalculator(table, material)
+        atoms.set_cell(atoms.cell * 1.01, scale_atoms=True)
+        scaled = atoms.get_stress()[:3].mean()
+        MSMNewton(atoms, logfile=None).run(fmax=1e-8, steps=200)
+        ratio[name] = atoms.get_stress()[:3].mean() / scaled
+    assert abs(ratio["kL-tune"] - 1) < 0.01 < 0.1 < 1 - ratio["kL const"]
