@@ -12,40 +12,70 @@ geometric term sum_p c_p (I - u_p u_p^T) on blocks (a, a), (b, b), minus it on
 explicit product fills in two-hop neighbours: ``Linearisation.matvec`` applies H
 without forming it, in two passes like the force kernel.  H is symmetric for D = 0
 or k L0^2 uniform per node, and non-symmetric otherwise.
+
+``Linearisation.spring_response`` is the same linear map from per-spring vector changes
+delta d_p (the node matvec is delta d_p = v_b - v_a) to the changes of the forces, the
+tensions and the virial: an affine strain of cell and nodes (``ase_msm.elastic``) is
+delta d_p = eps d_p.
 """
 import numba
 import numpy as np
 import scipy.sparse as sp
 
 from .geometry import check_cell, spring_vector
+from .forces import VOIGT_I, VOIGT_J
 from .kernel import scatter_pair
+
+
+@numba.njit(inline="always")
+def _spring_term(p, a, b, d0, d1, d2, u_p3, c_p, kd_p, kl_p, dispersive, out_n3, dJ_n):
+    """Pass 1 of the linear response of spring p to the change (d0, d1, d2) of its vector:
+    scatters the direct and geometric parts of -delta f, adds k_l e (= -delta J) to dJ_n;
+    returns the stretch e = u_p . delta d_p."""
+    e = u_p3[p, 0] * d0 + u_p3[p, 1] * d1 + u_p3[p, 2] * d2
+    if dispersive:
+        j = kl_p[p] * e
+        dJ_n[a] += j
+        dJ_n[b] += j
+    g = (kd_p[p] + c_p[p]) * e
+    scatter_pair(out_n3, a, b, g * u_p3[p, 0] - c_p[p] * d0, g * u_p3[p, 1] - c_p[p] * d1, g * u_p3[p, 2] - c_p[p] * d2)
+    return e
+
+
+@numba.njit(inline="always")
+def _redistributed_term(p, a, b, u_p3, inv_L0_p, inv_degree_n, dJ_n, out_n3):
+    """Pass 2 for spring p: scatters the redistributed change of J, returns it (= -delta S_p, dispersive part)."""
+    g = (dJ_n[a] * inv_degree_n[a] + dJ_n[b] * inv_degree_n[b]) * inv_L0_p[p]
+    scatter_pair(out_n3, a, b, g * u_p3[p, 0], g * u_p3[p, 1], g * u_p3[p, 2])
+    return g
 
 
 @numba.njit(cache=True)
 def hessian_product(v_n3, a_p, b_p, u_p3, c_p, kd_p, kl_p, inv_L0_p, inv_degree_n, dispersive, out_n3, dJ_n):
-    """out_n3 = H v_n3 (compiled; ``Linearisation.args()`` gives the arrays, dJ_n is scratch)."""
+    """out_n3 = H v_n3 (compiled; ``Linearisation.args()`` gives the arrays, dJ_n is scratch):
+    ``spring_response`` for the spring vector changes delta d_p = v_b - v_a."""
     out_n3[:] = 0.0
     dJ_n[:] = 0.0
     for p in range(a_p.size):  # pass 1: direct and geometric parts, dJ_n
         a, b = a_p[p], b_p[p]
-        d0 = v_n3[b, 0] - v_n3[a, 0]
-        d1 = v_n3[b, 1] - v_n3[a, 1]
-        d2 = v_n3[b, 2] - v_n3[a, 2]
-        e = u_p3[p, 0] * d0 + u_p3[p, 1] * d1 + u_p3[p, 2] * d2
-        if dispersive:
-            j = kl_p[p] * e
-            dJ_n[a] += j
-            dJ_n[b] += j
-        g = (kd_p[p] + c_p[p]) * e
-        h0 = g * u_p3[p, 0] - c_p[p] * d0
-        h1 = g * u_p3[p, 1] - c_p[p] * d1
-        h2 = g * u_p3[p, 2] - c_p[p] * d2
-        scatter_pair(out_n3, a, b, h0, h1, h2)
+        _spring_term(p, a, b, v_n3[b, 0] - v_n3[a, 0], v_n3[b, 1] - v_n3[a, 1], v_n3[b, 2] - v_n3[a, 2],
+                     u_p3, c_p, kd_p, kl_p, dispersive, out_n3, dJ_n)
     if dispersive:
         for p in range(a_p.size):  # pass 2: the redistributed change of J
-            a, b = a_p[p], b_p[p]
-            g = (dJ_n[a] * inv_degree_n[a] + dJ_n[b] * inv_degree_n[b]) * inv_L0_p[p]
-            scatter_pair(out_n3, a, b, g * u_p3[p, 0], g * u_p3[p, 1], g * u_p3[p, 2])
+            _redistributed_term(p, a_p[p], b_p[p], u_p3, inv_L0_p, inv_degree_n, dJ_n, out_n3)
+
+
+@numba.njit(cache=True)
+def spring_response(dd_p3, a_p, b_p, u_p3, c_p, kd_p, kl_p, inv_L0_p, inv_degree_n, dispersive, out_n3, dJ_n, dS_p):
+    """out_n3 = -delta f_n3 and dS_p = delta S_p for the spring vector changes dd_p3 (compiled)."""
+    out_n3[:] = 0.0
+    dJ_n[:] = 0.0
+    for p in range(a_p.size):
+        dS_p[p] = -kd_p[p] * _spring_term(p, a_p[p], b_p[p], dd_p3[p, 0], dd_p3[p, 1], dd_p3[p, 2],
+                                          u_p3, c_p, kd_p, kl_p, dispersive, out_n3, dJ_n)
+    if dispersive:
+        for p in range(a_p.size):
+            dS_p[p] -= _redistributed_term(p, a_p[p], b_p[p], u_p3, inv_L0_p, inv_degree_n, dJ_n, out_n3)
 
 
 @numba.njit(cache=True)
@@ -115,8 +145,8 @@ class Linearisation:
         self.u_p3 = np.empty((len(keep_p), 3))
         _unit_vectors(x_n3, check_cell(cell, arrays.periodic), arrays.shift_p3, keep_p, L_p, arrays.a_p, arrays.b_p,
                       arrays.periodic, self.u_p3)
-        L_p = L_p[keep]
-        self.c_p = np.asarray(S_p)[keep] / L_p
+        self.L_p, self.S_p = L_p[keep], np.asarray(S_p, dtype=np.float64)[keep]
+        self.c_p = self.S_p / self.L_p
         self.k_p = arrays.k_p[keep]
         self.kd_p = (1.0 - abs(arrays.D)) * self.k_p
         self.kl_p = 0.5 * arrays.D * arrays.k_p[keep] * arrays.L0_p[keep]
@@ -133,6 +163,27 @@ class Linearisation:
         out_n3 = np.empty_like(v_n3)
         hessian_product(v_n3, *self.args(), out_n3, self._dJ_n)
         return out_n3
+
+    def spring_response(self, dd_p3):
+        """The linear response to changes dd_p3 (P, 3) of the (kept) springs' vectors.
+
+        Returns (df_n3, dS_p, dvirial_6): the node force changes, the tension changes (direct
+        part plus the two-pass redistribution of delta J) and the change of the spring-sum
+        virial -sum_p S_p L_p u_p (x) u_p (Voigt, eV).  ``matvec(v)`` is -df_n3 for
+        dd_p = v_b - v_a; an affine strain eps of cell and nodes is dd_p = eps d_p.
+        """
+        dd_p3 = np.ascontiguousarray(dd_p3, dtype=np.float64)
+        if dd_p3.shape != self.u_p3.shape:
+            raise ValueError(f"spring vector changes have shape {dd_p3.shape}, expected {self.u_p3.shape}")
+        out_n3, dS_p = np.empty((self.n_nodes, 3)), np.empty(len(self.a_p))
+        spring_response(dd_p3, *self.args(), out_n3, self._dJ_n, dS_p)
+        # virial_ij = -L (S u_i u_j): delta = -L [(dS - c e) u_i u_j + c (dd_i u_j + u_i dd_j)]
+        u_p3, c_p = self.u_p3, self.c_p
+        e_p = np.einsum("pc,pc->p", u_p3, dd_p3)
+        uu_p6 = u_p3[:, VOIGT_I] * u_p3[:, VOIGT_J]
+        du_p6 = dd_p3[:, VOIGT_I] * u_p3[:, VOIGT_J] + u_p3[:, VOIGT_I] * dd_p3[:, VOIGT_J]
+        dvirial_6 = -(self.L_p * (dS_p - c_p * e_p)) @ uu_p6 - (self.L_p * c_p) @ du_p6
+        return -out_n3, dS_p, dvirial_6
 
     def block_diagonal(self):
         """The node blocks H_nn (N, 3, 3), dispersive part included.

@@ -1,0 +1,221 @@
+"""The elastic tensor of periodic networks: analytic lattice, matscipy, finite strain differences."""
+import numpy as np
+import pytest
+from ase import Atoms
+from ase.calculators.emt import EMT
+from ase.constraints import FixAtoms
+from ase.optimize import FIRE
+from test_geometry import periodic_table
+
+from ase_msm.calculator import MSMCalculator
+from ase_msm.elastic import elastic_tensor, moduli, voigt_strain
+from ase_msm.material import Material
+from ase_msm.solve import MSMNewton
+from ase_msm.springs import SpringTable
+
+
+def periodic_atoms(x_n3, box, springs, D):
+    atoms = Atoms(["X"] * len(x_n3), positions=x_n3, cell=box, pbc=True)
+    atoms.calc = MSMCalculator(springs, D=D)
+    return atoms
+
+
+def cubic_lattice(a, k1, k2, n=3):
+    """A periodic simple cubic lattice, nearest (k1) and next-nearest (k2) neighbour springs."""
+    x_n3 = np.stack(np.meshgrid(*[np.arange(n)] * 3, indexing="ij"), -1).reshape(-1, 3) * a
+    box = np.full(3, n * a)
+    springs = periodic_table(x_n3, box, 1.45 * a)
+    return x_n3, box, springs.replace(stiffness=np.where(springs.rest_length_p < 1.2 * a, k1, k2))
+
+
+def lattice_tensor(a, k1, k2, D):
+    """Derived in docs/elastic.md: C11 = (1-|D|)(k1 + 2 k2)/a + X, C12 = (1-|D|) k2/a + X,
+    C44 = (1-|D|) k2/a, with the dispersive X = D (k1 + 4 k2) / (3a)."""
+    direct, X = 1.0 - abs(D), D * (k1 + 4 * k2) / (3 * a)
+    C = np.zeros((6, 6))
+    C[:3, :3] = direct * k2 / a + X
+    C[range(3), range(3)] = direct * (k1 + 2 * k2) / a + X
+    C[range(3, 6), range(3, 6)] = direct * k2 / a
+    return C
+
+
+@pytest.fixture(scope="module")
+def network():
+    """A small random periodic network (RSA with minimum-image distances), random stiffness."""
+    rng = np.random.default_rng(1)
+    box = np.array([2.6, 2.8, 3.0])
+    x_n3 = np.empty((0, 3))
+    for point in rng.random((4000, 3)) * box:
+        d = x_n3 - point
+        d -= np.round(d / box) * box
+        if not len(x_n3) or np.min(np.einsum("nc,nc->n", d, d)) >= 0.46**2:
+            x_n3 = np.vstack([x_n3, point])
+    springs = periodic_table(x_n3, box, 0.885)
+    return x_n3, box, springs.replace(stiffness=rng.uniform(0.5, 2.0, len(springs)))
+
+
+@pytest.mark.parametrize("D", [0.0, 0.3, -0.3])
+def test_cubic_lattice_matches_its_analytic_tensor(D):
+    a, k1, k2 = 1.3, 2.0, 0.7
+    x_n3, box, springs = cubic_lattice(a, k1, k2)
+    result = elastic_tensor(periodic_atoms(x_n3, box, springs, D))
+    C = lattice_tensor(a, k1, k2, D)
+    assert np.allclose(result.affine, C, rtol=0, atol=1e-10 * C.max())
+    assert np.allclose(result.relaxed, C, rtol=0, atol=1e-10 * C.max())  # every node is a centre of inversion
+    assert result.zener == pytest.approx(2 * k2 / (k1 + k2))  # 2 C44 / (C11 - C12)
+
+
+@pytest.mark.parametrize("D", [0.0, 0.4, -0.3])
+def test_cubic_lattice_with_one_k_is_the_material(D):
+    """k1 = k2 = k: isotropic, with Eqs 9-13 for C = k / a (Eq. 15 of the lattice)."""
+    a, k = 0.8, 1.7
+    x_n3, box, springs = cubic_lattice(a, k, k)
+    result = elastic_tensor(periodic_atoms(x_n3, box, springs, D))
+    material = Material(C=k / a, D=D)
+    assert result.C[0, 1] == pytest.approx(material.lam, rel=1e-12)
+    assert result.C[3, 3] == pytest.approx(material.mu, rel=1e-12)
+    for name in ("K", "G", "E", "nu"):
+        assert getattr(result, name) == pytest.approx(getattr(material, "mu" if name == "G" else name), rel=1e-12)
+    assert result.zener == pytest.approx(1.0, rel=1e-12)
+    assert abs(result.universal_anisotropy) < 1e-12
+
+
+def test_relaxed_tensor_matches_matscipy_at_D0(network):
+    from matscipy.elasticity import fit_elastic_constants
+
+    atoms = periodic_atoms(*network, 0.0)
+    result = elastic_tensor(atoms)
+    C, C_err = fit_elastic_constants(atoms, symmetry="triclinic", optimizer=FIRE, fmax=1e-7, delta=1e-3,
+                                     verbose=False)
+    assert np.all(np.abs(C - result.relaxed) <= C_err + 1e-6 * np.abs(C).max())
+    assert np.abs(result.affine - result.relaxed).max() > 100 * np.abs(C - result.relaxed).max()  # relaxation matters
+
+
+def strain_differences(atoms, relax, h=1e-5):
+    """d stress / d e_J by central differences of get_stress, cell and nodes strained (then relaxed)."""
+    cell, x_n3 = atoms.cell.array.copy(), atoms.positions.copy()
+    B = np.empty((6, 6))
+    for J in range(6):
+        stresses = []
+        for sign in (1, -1):
+            F = np.eye(3) + sign * h * voigt_strain(J)
+            strained = atoms.copy()
+            strained.calc = atoms.calc
+            strained.set_cell(cell @ F, scale_atoms=False)
+            strained.positions = x_n3 @ F
+            if relax:
+                MSMNewton(strained, logfile=None).run(fmax=1e-11)
+            stresses.append(strained.get_stress())
+        B[:, J] = (stresses[0] - stresses[1]) / (2 * h)
+    return B
+
+
+@pytest.mark.parametrize("D", [0.3, -0.3])
+@pytest.mark.parametrize("stressed", [False, True])
+def test_tensor_matches_strain_differences(network, D, stressed):
+    """D != 0 (non-conservative forces); ``stressed``: rest lengths 3 % long and scattered, nodes
+    relaxed in the fixed cell, so the reference carries a stress and the Birch terms count."""
+    x_n3, box, springs = network
+    if stressed:
+        noise = np.random.default_rng(3).standard_normal(len(springs))
+        springs = springs.replace(rest_length=springs.rest_length_p * (1.03 + 0.03 * noise))
+    atoms = periodic_atoms(x_n3, box, springs, D)
+    if stressed:
+        MSMNewton(atoms, logfile=None).run(fmax=1e-11)
+    result = elastic_tensor(atoms)
+    scale = np.abs(result.affine).max()
+    assert np.abs(strain_differences(atoms, relax=False) - result.affine).max() < 1e-6 * scale
+    assert np.abs(strain_differences(atoms, relax=True) - result.relaxed).max() < 1e-6 * scale
+    if stressed:  # the volume term -sigma tr(eps) is far above the agreement
+        assert np.abs(result.stress).max() > 1e-2 * scale
+
+
+def test_symmetry_of_the_tensor(network):
+    """Symmetric where the forces derive from an energy (D = 0, or k L0^2 uniform); not otherwise."""
+    x_n3, box, springs = network
+    for D, table, symmetric in ((0.0, springs, True), (0.3, springs, False),
+                                (0.3, springs.replace(stiffness=0.3 / springs.rest_length_p**2), True)):
+        result = elastic_tensor(periodic_atoms(x_n3, box, table, D))
+        for C in (result.affine, result.relaxed):
+            asymmetry = np.abs(C - C.T).max() / np.abs(C).max()
+            assert (asymmetry < 1e-12) if symmetric else (asymmetry > 1e-3), (D, asymmetry)
+
+
+def test_krylov_solver_agrees_with_the_direct_one(network):
+    atoms = periodic_atoms(*network, 0.3)
+    direct = elastic_tensor(atoms, solver="direct")
+    krylov = elastic_tensor(atoms, solver="krylov")
+    assert np.allclose(krylov.relaxed, direct.relaxed, rtol=0, atol=1e-9 * np.abs(direct.relaxed).max())
+    assert np.array_equal(krylov.affine, direct.affine)
+    assert elastic_tensor(atoms, relaxed=False).relaxed is None
+
+
+def test_moduli_of_an_isotropic_tensor():
+    lam, mu = 1.3, 0.6
+    C = np.zeros((6, 6))
+    C[:3, :3] = lam
+    C[range(6), range(6)] += [2 * mu] * 3 + [mu] * 3
+    m = moduli(C)
+    K = lam + 2 * mu / 3
+    assert m["K"] == pytest.approx(K) and m["K_reuss"] == pytest.approx(K)
+    assert m["G"] == pytest.approx(mu) and m["G_reuss"] == pytest.approx(mu)
+    assert m["nu"] == pytest.approx(lam / (2 * (lam + mu)))
+    assert m["E"] == pytest.approx(mu * (3 * lam + 2 * mu) / (lam + mu))
+    with pytest.raises(ValueError, match=r"finite 6 x 6 matrix, got shape \(3, 3\)"):
+        moduli(np.eye(3))
+
+
+def test_clear_errors(network):
+    x_n3, box, springs = network
+    atoms = periodic_atoms(x_n3, box, springs, 0.0)
+    bare = atoms.copy()
+    with pytest.raises(ValueError, match="atoms.calc is NoneType; elastic_tensor needs an MSMCalculator"):
+        elastic_tensor(bare)
+    bare.calc = EMT()
+    with pytest.raises(ValueError, match="atoms.calc is EMT"):
+        elastic_tensor(bare)
+    free = Atoms(["X"] * 2, positions=[[0, 0, 0], [1, 0, 0]], cell=[3, 3, 3])
+    free.calc = MSMCalculator(SpringTable([[0, 1]], 1.0, [1.0]), D=0.0)
+    with pytest.raises(ValueError, match="needs a periodic network"):
+        elastic_tensor(free)
+    atoms.pbc = [True, True, False]
+    with pytest.raises(ValueError, match=r"atoms.pbc is \[True, True, False\]"):
+        elastic_tensor(atoms)
+    atoms.pbc = True
+    atoms.set_constraint(FixAtoms([0]))
+    with pytest.raises(ValueError, match="moves every node; remove the constraints"):
+        elastic_tensor(atoms)
+    atoms.set_constraint(FixAtoms([]))  # holds nothing: fine
+    elastic_tensor(atoms)
+    with pytest.raises(ValueError, match="solver='lu'; choose one of"):
+        elastic_tensor(atoms, solver="lu")
+    atoms.positions[5] += 0.05  # out of equilibrium: the affine tensor only
+    with pytest.raises(ValueError, match="the relaxed tensor needs the reference in equilibrium"):
+        elastic_tensor(atoms)
+    assert elastic_tensor(atoms, relaxed=False).relaxed is None
+    atoms.calc.volume = 10.0
+    with pytest.raises(ValueError, match="calc.volume=10 is fixed"):
+        elastic_tensor(atoms, relaxed=False)
+
+
+
+@pytest.mark.parametrize("D", [0.0, 0.3])
+def test_spring_response_is_the_linearised_kernel(network, D):
+    """dd_p = v_b - v_a gives -H v; the virial change is the finite difference of the kernel's."""
+    from ase_msm.forces import KernelPass
+    from ase_msm.jacobian import Linearisation
+
+    x_n3, box, springs = network
+    x_n3 = x_n3 + 0.03 * np.random.default_rng(5).standard_normal(x_n3.shape)  # tensions: geometric terms too
+    atoms = periodic_atoms(x_n3, box, springs, D)
+    last, cell = atoms.calc.kernel_pass(atoms), np.diag(box)
+    lin = Linearisation(x_n3, atoms.calc.arrays, last.S_p, last.L_p, cell=cell)
+    v_n3 = np.random.default_rng(4).standard_normal(x_n3.shape)
+    df_n3, dS_p, dvirial_6 = lin.spring_response(v_n3[lin.b_p] - v_n3[lin.a_p])
+    assert np.allclose(df_n3, -lin.matvec(v_n3), rtol=1e-13, atol=1e-13)
+    h = 1e-6
+    plus, minus = (KernelPass(x_n3 + s * h * v_n3, atoms.calc.arrays, cell=cell) for s in (1, -1))
+    assert np.allclose(dvirial_6, (plus.virial - minus.virial) / (2 * h), rtol=1e-6, atol=1e-8)
+    assert np.allclose(dS_p, (plus.S_p - minus.S_p) / (2 * h), rtol=1e-6, atol=1e-8)
+    with pytest.raises(ValueError, match=r"spring vector changes have shape \(3, 3\)"):
+        lin.spring_response(np.zeros((3, 3)))
