@@ -6,12 +6,14 @@ argparse error (exit code 2, no traceback).  Output files are refused if they ex
 the run succeeds.  ``--db FILE`` appends one ase.db row per finished state
 (``ase_msm.results``); ``--quiet`` prints nothing but errors.  ``demo``, ``cube``, ``variants``
 and ``young`` are thin wrappers of the scene runner (``ase_msm.scenes.paper``); ``run
-SCENE.toml`` and ``pareto`` come from ``ase_msm.scenes.cli``.
+SCENE.toml`` and ``pareto`` come from ``ase_msm.scenes.cli``; ``elastic NETWORK.npz`` prints
+the elastic tensor of a periodic network (``ase_msm.elastic``).
 """
 import argparse
 import sys
 
-from .cli_args import add_common_options, check_outputs, database, poisson_ratio, positive_float, quiet, seed, strain
+from .cli_args import (add_common_options, check_outputs, database, dispersion, network_file, poisson_ratio,
+                       positive_float, quiet, seed, strain)
 from .scenes import paper
 from .scenes.cli import add_commands as add_scene_commands
 from .threads import one_blas_thread
@@ -31,6 +33,34 @@ def _variants(args):
 
 def _young(args):
     return paper.young_table(args)
+
+
+def _elastic(args):
+    import json
+
+    from .aseio import read_msm_network
+    from .elastic import elastic_tensor, format_report
+    from .material import dispersion_from_poisson
+
+    try:
+        atoms = read_msm_network(args.network)
+        if args.D is not None or args.nu is not None:
+            atoms.calc.D = args.D if args.D is not None else dispersion_from_poisson(args.nu)
+        result = elastic_tensor(atoms, relaxed=not args.affine)
+    except ValueError as error:  # a foreign or free network, floppy modes, no equilibrium
+        args.command_parser.error(f"{args.network}: {error}")
+    calc = atoms.calc
+    print(f"{args.network}: {len(atoms)} nodes, {len(calc.springs)} springs, D = {calc.D:.6g}, "
+          f"V = {result.volume:.6g} Å^3")
+    print(format_report(result))
+    if args.json:
+        from .files import write_atomically
+
+        data = dict(network=args.network, n_nodes=len(atoms), n_springs=len(calc.springs), **result.todict())
+        write_atomically(args.json, lambda handle: json.dump(data, handle, indent=1, default=float),
+                         overwrite=args.overwrite)
+        print(f"wrote {args.json}")
+    return 0
 
 
 def _subcommand(sub, name, help, run, outputs=()):
@@ -71,6 +101,16 @@ def build_parser() -> argparse.ArgumentParser:
     young.add_argument("--seed", type=seed, default=1, help="random seed of the network")
     young.add_argument("--plot", default="young_sweep.png", help="with --sweep: plot file ('' for none)")
     add_scene_commands(sub, _subcommand)  # run SCENE.toml, pareto
+    help = "the 6 x 6 elastic tensor of a periodic network, affine and relaxed, with K, G, E, nu"
+    elastic = sub.add_parser("elastic", help=help, description=help, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    add_common_options(elastic)
+    elastic.add_argument("network", type=network_file, help="periodic network file (Network.save's .npz)")
+    dispersion_of = elastic.add_mutually_exclusive_group()
+    dispersion_of.add_argument("--D", type=dispersion, help="dispersion fraction; none given: the file's D, else 0")
+    dispersion_of.add_argument("--nu", type=poisson_ratio, help="or set D from this Poisson ratio (Eq. 12)")
+    elastic.add_argument("--affine", action="store_true", help="the affine (unrelaxed) tensor only")
+    elastic.add_argument("--json", metavar="FILE", help="write the tensors and moduli as JSON")
+    elastic.set_defaults(run=_elastic, outputs=("json",), command_parser=elastic)
     return parser
 
 

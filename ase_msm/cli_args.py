@@ -21,7 +21,7 @@ import io
 import math
 import os
 
-from .material import NU_RANGE
+from .material import D_RANGE, NU_RANGE
 
 
 def _number(text: str) -> float:
@@ -48,6 +48,21 @@ def poisson_ratio(text: str) -> float:
     if not (NU_RANGE[0] < value < NU_RANGE[1]):
         raise argparse.ArgumentTypeError(f"nu={text} is outside the open interval {NU_RANGE}")
     return value
+
+
+def dispersion(text: str) -> float:
+    """D in the open interval (-0.5, 1) (Eq. 11: the limits are unstable)."""
+    value = _number(text)
+    if not (D_RANGE[0] < value < D_RANGE[1]):
+        raise argparse.ArgumentTypeError(f"D={text} is outside the open interval {D_RANGE}")
+    return value
+
+
+def network_file(text: str) -> str:
+    """An existing network file (``Network.save``'s .npz); its contents are read by the command."""
+    if not os.path.isfile(text):
+        raise argparse.ArgumentTypeError(f"{text} is not a file" if os.path.exists(text) else f"{text} does not exist")
+    return text
 
 
 def strain(text: str) -> float:

@@ -19,8 +19,8 @@ not be symmetric.
     affine:   B_aff[:, J] = delta W(eps_J d_p) / V - sigma tr(eps_J)
     relaxed:  H u_J = delta f(eps_J d_p),   B_rel[:, J] = B_aff[:, J] + delta W(u_b - u_a) / V
 
-H = -df/dx is non-symmetric for D != 0; it is solved as a general system (sparse LU, or the
-BiCGSTAB of ``krylov`` for large bodies).  Its null space in a periodic body is the rigid
+H = -df/dx is non-symmetric for D != 0; it is solved as a general system (sparse LU, or
+``krylov``'s BiCGSTAB, CG for D = 0, for large bodies).  Its null space in a periodic body is the rigid
 translations (of H and of H^T: the forces are pairwise opposite, so sum_n delta f_n = 0), so
 one node is pinned and its three equations, implied by the others, are dropped.  The relaxed
 tensor needs the reference in equilibrium (zero forces); the affine one does not.  For D = 0
@@ -38,7 +38,9 @@ from .forces import KernelPass, VOIGT_I, VOIGT_J
 from .jacobian import Linearisation
 from .krylov import solve_newton_system
 
-DIRECT_MAX_NODES = 20_000  # "auto": sparse LU up to this many nodes, BiCGSTAB beyond
+# "auto": sparse LU up to this many nodes, Krylov beyond.  Measured (benchmarks/bench_elastic.py, one
+# thread): LU / Krylov = 0.4-0.7 at 140-520 nodes, 1.0 (D = 0) and 1.5 (D = 0.3) at 1250 nodes.
+DIRECT_MAX_NODES = 1000
 SOLVERS = ("auto", "direct", "krylov")
 
 
@@ -140,8 +142,9 @@ def _relax(lin, df_jn3, solver, rtol):
     b_jm = df_jn3[:, 1:].reshape(len(df_jn3), -1)
     if solver == "direct":
         A = lin.hessian()[3:, 3:].tocsc()
-        try:
-            x_mj = spla.splu(A).solve(np.ascontiguousarray(b_jm.T))
+        symmetric = dict(options=dict(SymmetricMode=True), diag_pivot_thresh=0.01) if lin.D == 0.0 else {}
+        try:  # minimum degree on A^T + A: less fill than COLAMD for these near-symmetric patterns
+            x_mj = spla.splu(A, permc_spec="MMD_AT_PLUS_A", **symmetric).solve(np.ascontiguousarray(b_jm.T))
         except RuntimeError as error:  # "Factor is exactly singular"
             raise ValueError(f"the Jacobian is singular ({error}): the network has floppy modes") from None
         residual = np.linalg.norm(A @ x_mj - b_jm.T, axis=0) / np.maximum(np.linalg.norm(b_jm, axis=1), 1e-300)
@@ -160,13 +163,13 @@ def _relax(lin, df_jn3, solver, rtol):
 
 
 def elastic_tensor(atoms, relaxed: bool = True, fmax: float | None = None, solver: str = "auto",
-                   rtol: float = 1e-12) -> ElasticTensor:
+                   rtol: float = 1e-10) -> ElasticTensor:
     """The elastic tensor of a periodic network (``atoms`` with an MSMCalculator, pbc all True).
 
     ``relaxed``: also the relaxed tensor (the nodes' non-affine relaxation, solved on the
     analytic Jacobian; needs the reference in equilibrium: max |f_n| <= ``fmax``, default
-    1e-6 mean(k_p L0_p)).  ``solver``: "direct" (sparse LU of H), "krylov" (BiCGSTAB,
-    relative residual ``rtol``, for large bodies), "auto" (direct up to DIRECT_MAX_NODES
+    1e-6 mean(k_p L0_p)).  ``solver``: "direct" (sparse LU of H), "krylov" (CG for D = 0,
+    else BiCGSTAB, block Jacobi; relative residual ``rtol``; for large bodies), "auto" (direct up to DIRECT_MAX_NODES
     nodes).  Constraints are refused (every node moves).  See the module docstring for
     the definition (d sigma / d e, engineering shear strain; the Birch coefficients when
     the reference is stressed).
@@ -196,3 +199,20 @@ def elastic_tensor(atoms, relaxed: bool = True, fmax: float | None = None, solve
         for J in range(6):
             relaxed_66[:, J] += lin.spring_response(u_jn3[J][lin.b_p] - u_jn3[J][lin.a_p])[2] / volume
     return ElasticTensor(affine, relaxed_66, stress_6, volume, arrays.D)
+
+
+def format_report(result: ElasticTensor) -> str:
+    """The tensors (relaxed first, when computed) and their moduli as text."""
+    lines = []
+    for name, C in (("relaxed", result.relaxed), ("affine", result.affine)):
+        if C is not None:
+            lines.append(f"{name} d sigma / d e (eV/Å^3; Voigt xx yy zz yz xz xy, engineering shear strain):")
+            lines += ["  " + " ".join(f"{c:11.5g}" for c in row) for row in C]
+    lines.append(f"{'':8s} {'K':>10s} {'G':>10s} {'E':>10s} {'nu':>9s} {'Zener':>8s} {'A^U':>9s}  (Hill averages)")
+    for name, C in (("relaxed", result.relaxed), ("affine", result.affine)):
+        if C is not None:
+            m = moduli(C)
+            lines.append(f"{name:8s} {m['K']:10.5g} {m['G']:10.5g} {m['E']:10.5g} {m['nu']:9.5f} {m['zener']:8.4f} "
+                         f"{m['universal_anisotropy']:9.3g}")
+    lines.append("reference stress (eV/Å^3): " + " ".join(f"{s:.4g}" for s in result.stress))
+    return "\n".join(lines)

@@ -219,3 +219,16 @@ def test_spring_response_is_the_linearised_kernel(network, D):
     assert np.allclose(dS_p, (plus.S_p - minus.S_p) / (2 * h), rtol=1e-6, atol=1e-8)
     with pytest.raises(ValueError, match=r"spring vector changes have shape \(3, 3\)"):
         lin.spring_response(np.zeros((3, 3)))
+
+
+def test_cli_refuses_a_free_network_and_bad_dispersion(capsys, tmp_path):
+    from test_cli_args import exits_with_usage_error
+
+    from ase_msm import random_network
+
+    path = str(tmp_path / "free.npz")
+    random_network(box=(2.0, 2.0, 2.0), seed=1).save(path)
+    exits_with_usage_error(capsys, ["elastic", path], "needs a periodic network")
+    exits_with_usage_error(capsys, ["elastic", path, "--D", "1.5"], "D=1.5 is outside the open interval (-0.5, 1.0)")
+    exits_with_usage_error(capsys, ["elastic", path, "--D", "0.1", "--nu", "0.3"], "not allowed with argument")
+    exits_with_usage_error(capsys, ["elastic", str(tmp_path)], "is not a file")
