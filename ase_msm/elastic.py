@@ -201,6 +201,29 @@ def elastic_tensor(atoms, relaxed: bool = True, fmax: float | None = None, solve
     return ElasticTensor(affine, relaxed_66, stress_6, volume, arrays.D)
 
 
+def strain_differences(atoms, relax: bool, h: float = 1e-5, fmax: float = 1e-11) -> np.ndarray:
+    """d sigma / d e by central differences of ``atoms.get_stress()`` (the cross-check of
+    ``elastic_tensor``): cell and nodes strained by +-h e_J, then (``relax``) the nodes relaxed
+    with MSMNewton to ``fmax`` in the strained cell.  12 strained states; O(h^2) error."""
+    from .solve import MSMNewton
+
+    cell, x_n3 = atoms.cell.array.copy(), atoms.positions.copy()
+    B = np.empty((6, 6))
+    for J in range(6):
+        stresses = []
+        for sign in (1, -1):
+            F = np.eye(3) + sign * h * voigt_strain(J)
+            strained = atoms.copy()
+            strained.calc = atoms.calc
+            strained.set_cell(cell @ F, scale_atoms=False)
+            strained.positions = x_n3 @ F
+            if relax:
+                MSMNewton(strained, logfile=None).run(fmax=fmax)
+            stresses.append(strained.get_stress())
+        B[:, J] = (stresses[0] - stresses[1]) / (2 * h)
+    return B
+
+
 def format_report(result: ElasticTensor) -> str:
     """The tensors (relaxed first, when computed) and their moduli as text."""
     lines = []

@@ -20,9 +20,8 @@ from ase.optimize import FIRE
 from scipy.spatial import cKDTree
 
 from ase_msm import Material, MSMCalculator
-from ase_msm.elastic import elastic_tensor, moduli, voigt_strain
+from ase_msm.elastic import elastic_tensor, moduli, strain_differences
 from ase_msm.network import random_points
-from ase_msm.solve import MSMNewton
 from ase_msm.springs import SpringTable
 from bench_kernel import machine
 
@@ -39,24 +38,6 @@ def periodic_network(side, seed, min_dist=0.46, cutoff=0.885):
     table = SpringTable(np.stack([i, j], 1), 1.0, np.linalg.norm(d + shift * box, axis=1), n_nodes=len(x_n3),
                         shifts=shift, periodic=True)
     return Atoms(["X"] * len(x_n3), positions=x_n3, cell=box, pbc=True), table
-
-
-def strain_differences(atoms, relax, h=1e-5):
-    cell, x_n3 = atoms.cell.array.copy(), atoms.positions.copy()
-    B = np.empty((6, 6))
-    for J in range(6):
-        stresses = []
-        for sign in (1, -1):
-            F = np.eye(3) + sign * h * voigt_strain(J)
-            strained = atoms.copy()
-            strained.calc = atoms.calc
-            strained.set_cell(cell @ F, scale_atoms=False)
-            strained.positions = x_n3 @ F
-            if relax:
-                MSMNewton(strained, logfile=None).run(fmax=1e-11)
-            stresses.append(strained.get_stress())
-        B[:, J] = (stresses[0] - stresses[1]) / (2 * h)
-    return B
 
 
 def timed(function, repeat=1):

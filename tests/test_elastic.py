@@ -8,7 +8,7 @@ from ase.optimize import FIRE
 from test_geometry import periodic_table
 
 from ase_msm.calculator import MSMCalculator
-from ase_msm.elastic import elastic_tensor, moduli, voigt_strain
+from ase_msm.elastic import elastic_tensor, moduli, strain_differences
 from ase_msm.material import Material
 from ase_msm.solve import MSMNewton
 from ase_msm.springs import SpringTable
@@ -89,25 +89,6 @@ def test_relaxed_tensor_matches_matscipy_at_D0(network):
                                      verbose=False)
     assert np.all(np.abs(C - result.relaxed) <= C_err + 1e-6 * np.abs(C).max())
     assert np.abs(result.affine - result.relaxed).max() > 100 * np.abs(C - result.relaxed).max()  # relaxation matters
-
-
-def strain_differences(atoms, relax, h=1e-5):
-    """d stress / d e_J by central differences of get_stress, cell and nodes strained (then relaxed)."""
-    cell, x_n3 = atoms.cell.array.copy(), atoms.positions.copy()
-    B = np.empty((6, 6))
-    for J in range(6):
-        stresses = []
-        for sign in (1, -1):
-            F = np.eye(3) + sign * h * voigt_strain(J)
-            strained = atoms.copy()
-            strained.calc = atoms.calc
-            strained.set_cell(cell @ F, scale_atoms=False)
-            strained.positions = x_n3 @ F
-            if relax:
-                MSMNewton(strained, logfile=None).run(fmax=1e-11)
-            stresses.append(strained.get_stress())
-        B[:, J] = (stresses[0] - stresses[1]) / (2 * h)
-    return B
 
 
 @pytest.mark.parametrize("D", [0.3, -0.3])
