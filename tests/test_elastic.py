@@ -213,3 +213,16 @@ def test_cli_refuses_a_free_network_and_bad_dispersion(capsys, tmp_path):
     exits_with_usage_error(capsys, ["elastic", path, "--D", "1.5"], "D=1.5 is outside the open interval (-0.5, 1.0)")
     exits_with_usage_error(capsys, ["elastic", path, "--D", "0.1", "--nu", "0.3"], "not allowed with argument")
     exits_with_usage_error(capsys, ["elastic", str(tmp_path)], "is not a file")
+
+
+def test_sheared_cell_matches_strain_differences(network):
+    """A triclinic cell: the springs' cell-shift parts strain with the cell."""
+    x_n3, box, springs = network
+    F = np.eye(3) + 0.08 * np.array([[0, 1, 0.5], [0, 0, -0.7], [0, 0, 0]])
+    atoms = periodic_atoms(x_n3 @ F.T, np.diag(box) @ F.T, springs, 0.3)
+    MSMNewton(atoms, logfile=None).run(fmax=1e-11)  # the sheared springs, relaxed in the sheared cell
+    result = elastic_tensor(atoms)
+    scale = np.abs(result.affine).max()
+    assert np.abs(strain_differences(atoms, relax=True) - result.relaxed).max() < 1e-6 * scale
+    assert np.abs(strain_differences(atoms, relax=False) - result.affine).max() < 1e-6 * scale
+    assert np.abs(result.stress).max() > 1e-3 * scale  # a stressed reference
