@@ -36,7 +36,7 @@ from ase.constraints import FixAtoms
 from .calculator import msm_calculator
 from .forces import KernelPass, VOIGT_I, VOIGT_J
 from .jacobian import Linearisation
-from .krylov import solve_newton_system
+from .krylov import SingularBlockError, solve_newton_system
 
 # "auto": sparse LU up to this many nodes, Krylov beyond.  Measured (benchmarks/bench_elastic.py, one
 # thread): LU / Krylov = 0.4-0.7 at 140-520 nodes, 1.0 (D = 0) and 1.5 (D = 0.3) at 1250 nodes.
@@ -64,7 +64,10 @@ def moduli(C_66) -> dict:
     C = np.asarray(C_66, dtype=np.float64)
     if C.shape != (6, 6) or not np.all(np.isfinite(C)):
         raise ValueError(f"a stiffness must be a finite 6 x 6 matrix, got shape {C.shape}")
-    S = np.linalg.inv(C)
+    try:
+        S = np.linalg.inv(C)
+    except np.linalg.LinAlgError:
+        raise ValueError("the stiffness is singular (a floppy or unstable network): no Reuss average") from None
 
     def parts(M):
         normal = M[:3, :3]
@@ -75,9 +78,10 @@ def moduli(C_66) -> dict:
     K_V, G_V = nC / 9, (tC - oC + 3 * sC) / 15
     K_R, G_R = 1 / nS, 15 / (4 * tS - 4 * oS + 3 * sS)
     K, G = (K_V + K_R) / 2, (G_V + G_R) / 2
-    return dict(K=K, G=G, E=9 * K * G / (3 * K + G), nu=(3 * K - 2 * G) / (2 * (3 * K + G)), K_voigt=K_V,
-                K_reuss=K_R, G_voigt=G_V, G_reuss=G_R, zener=2 * sC / 3 / (tC / 3 - oC / 3),
-                universal_anisotropy=5 * G_V / G_R + K_V / K_R - 6)
+    values = dict(K=K, G=G, E=9 * K * G / (3 * K + G), nu=(3 * K - 2 * G) / (2 * (3 * K + G)), K_voigt=K_V,
+                  K_reuss=K_R, G_voigt=G_V, G_reuss=G_R, zener=2 * sC / (tC - oC),
+                  universal_anisotropy=5 * G_V / G_R + K_V / K_R - 6)
+    return {name: float(value) for name, value in values.items()}
 
 
 @dataclass(frozen=True)
@@ -154,7 +158,10 @@ def _relax(lin, df_jn3, solver, rtol):
         residual = np.zeros(len(df_jn3))
         for j, b_f3 in enumerate(df_jn3[:, 1:]):
             if np.any(b_f3):
-                u_jn3[j, 1:], _, residual[j], _ = solve_newton_system(lin, free_f, P_f33, b_f3, rtol, 20 * n)
+                try:
+                    u_jn3[j, 1:], _, residual[j], _ = solve_newton_system(lin, free_f, P_f33, b_f3, rtol, 20 * n)
+                except SingularBlockError as error:
+                    raise ValueError(f"{error}: the network has floppy modes") from None
     bad = ~(np.isfinite(residual) & (residual <= max(1e3 * rtol, 1e-8)))
     if bad.any() or not np.all(np.isfinite(u_jn3)):
         raise ValueError(f"the relaxation of strain {int(np.argmax(bad))} reached relative residual "

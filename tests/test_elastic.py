@@ -131,6 +131,18 @@ def test_krylov_solver_agrees_with_the_direct_one(network):
     assert elastic_tensor(atoms, relaxed=False).relaxed is None
 
 
+@pytest.mark.parametrize("solver", ["direct", "krylov"])
+def test_a_floppy_network_is_refused(network, solver):
+    """A node without springs: H is singular; a clear error instead of a number."""
+    x_n3, box, springs = network
+    loose = SpringTable(springs.pairs_p2, springs.stiffness_p, springs.rest_length_p, n_nodes=len(x_n3) + 1,
+                        shifts=springs.shift_p3, periodic=True)
+    atoms = periodic_atoms(np.vstack([x_n3, box / 2]), box, loose, 0.2)
+    with pytest.raises(ValueError, match="floppy"):
+        elastic_tensor(atoms, solver=solver)
+    assert elastic_tensor(atoms, relaxed=False).affine[0, 0] > 0  # the affine tensor needs no solve
+
+
 def test_moduli_of_an_isotropic_tensor():
     lam, mu = 1.3, 0.6
     C = np.zeros((6, 6))
@@ -144,6 +156,8 @@ def test_moduli_of_an_isotropic_tensor():
     assert m["E"] == pytest.approx(mu * (3 * lam + 2 * mu) / (lam + mu))
     with pytest.raises(ValueError, match=r"finite 6 x 6 matrix, got shape \(3, 3\)"):
         moduli(np.eye(3))
+    with pytest.raises(ValueError, match="the stiffness is singular"):
+        moduli(np.zeros((6, 6)))
 
 
 def test_clear_errors(network):
