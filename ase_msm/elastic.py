@@ -39,8 +39,8 @@ from .jacobian import Linearisation
 from .krylov import SingularBlockError, solve_newton_system
 
 # "auto": sparse LU up to this many nodes, Krylov beyond.  Measured (benchmarks/bench_elastic.py, one
-# thread): LU / Krylov = 0.4-0.7 at 140-520 nodes, 1.0 (D = 0) and 1.5 (D = 0.3) at 1250 nodes.
-DIRECT_MAX_NODES = 1000
+# thread, time of the whole tensor): LU / Krylov = 1.3-2 at 140 nodes, 2.5-4.6 at 520, 4-12 at 1250.
+DIRECT_MAX_NODES = 100
 SOLVERS = ("auto", "direct", "krylov")
 
 

@@ -27,55 +27,44 @@ from .forces import VOIGT_I, VOIGT_J
 from .kernel import scatter_pair
 
 
-@numba.njit(inline="always")
-def _spring_term(p, a, b, d0, d1, d2, u_p3, c_p, kd_p, kl_p, dispersive, out_n3, dJ_n):
-    """Pass 1 of the linear response of spring p to the change (d0, d1, d2) of its vector:
-    scatters the direct and geometric parts of -delta f, adds k_l e (= -delta J) to dJ_n;
-    returns the stretch e = u_p . delta d_p."""
-    e = u_p3[p, 0] * d0 + u_p3[p, 1] * d1 + u_p3[p, 2] * d2
+@numba.njit(cache=True)
+def _linear_response(v_n3, dd_p3, from_nodes, a_p, b_p, u_p3, c_p, kd_p, kl_p, inv_L0_p, inv_degree_n, dispersive,
+                     out_n3, dJ_n, dS_p):
+    """out_n3 = -delta f for the spring vector changes delta d_p: v_b - v_a (``from_nodes``) or dd_p3;
+    with dS_p of length P also the tension changes delta S_p.  Two passes like the force kernel."""
+    out_n3[:] = 0.0
+    dJ_n[:] = 0.0
+    tensions = dS_p.size > 0
+    for p in range(a_p.size):  # pass 1: direct and geometric parts, dJ_n = -delta J
+        a, b = a_p[p], b_p[p]
+        if from_nodes:
+            d0, d1, d2 = v_n3[b, 0] - v_n3[a, 0], v_n3[b, 1] - v_n3[a, 1], v_n3[b, 2] - v_n3[a, 2]
+        else:
+            d0, d1, d2 = dd_p3[p, 0], dd_p3[p, 1], dd_p3[p, 2]
+        e = u_p3[p, 0] * d0 + u_p3[p, 1] * d1 + u_p3[p, 2] * d2
+        if dispersive:
+            j = kl_p[p] * e
+            dJ_n[a] += j
+            dJ_n[b] += j
+        if tensions:
+            dS_p[p] = -kd_p[p] * e
+        g = (kd_p[p] + c_p[p]) * e
+        scatter_pair(out_n3, a, b, g * u_p3[p, 0] - c_p[p] * d0, g * u_p3[p, 1] - c_p[p] * d1, g * u_p3[p, 2] - c_p[p] * d2)
     if dispersive:
-        j = kl_p[p] * e
-        dJ_n[a] += j
-        dJ_n[b] += j
-    g = (kd_p[p] + c_p[p]) * e
-    scatter_pair(out_n3, a, b, g * u_p3[p, 0] - c_p[p] * d0, g * u_p3[p, 1] - c_p[p] * d1, g * u_p3[p, 2] - c_p[p] * d2)
-    return e
-
-
-@numba.njit(inline="always")
-def _redistributed_term(p, a, b, u_p3, inv_L0_p, inv_degree_n, dJ_n, out_n3):
-    """Pass 2 for spring p: scatters the redistributed change of J, returns it (= -delta S_p, dispersive part)."""
-    g = (dJ_n[a] * inv_degree_n[a] + dJ_n[b] * inv_degree_n[b]) * inv_L0_p[p]
-    scatter_pair(out_n3, a, b, g * u_p3[p, 0], g * u_p3[p, 1], g * u_p3[p, 2])
-    return g
+        for p in range(a_p.size):  # pass 2: the redistributed change of J (= -delta S_p, dispersive part)
+            a, b = a_p[p], b_p[p]
+            g = (dJ_n[a] * inv_degree_n[a] + dJ_n[b] * inv_degree_n[b]) * inv_L0_p[p]
+            if tensions:
+                dS_p[p] -= g
+            scatter_pair(out_n3, a, b, g * u_p3[p, 0], g * u_p3[p, 1], g * u_p3[p, 2])
 
 
 @numba.njit(cache=True)
 def hessian_product(v_n3, a_p, b_p, u_p3, c_p, kd_p, kl_p, inv_L0_p, inv_degree_n, dispersive, out_n3, dJ_n):
     """out_n3 = H v_n3 (compiled; ``Linearisation.args()`` gives the arrays, dJ_n is scratch):
-    ``spring_response`` for the spring vector changes delta d_p = v_b - v_a."""
-    out_n3[:] = 0.0
-    dJ_n[:] = 0.0
-    for p in range(a_p.size):  # pass 1: direct and geometric parts, dJ_n
-        a, b = a_p[p], b_p[p]
-        _spring_term(p, a, b, v_n3[b, 0] - v_n3[a, 0], v_n3[b, 1] - v_n3[a, 1], v_n3[b, 2] - v_n3[a, 2],
-                     u_p3, c_p, kd_p, kl_p, dispersive, out_n3, dJ_n)
-    if dispersive:
-        for p in range(a_p.size):  # pass 2: the redistributed change of J
-            _redistributed_term(p, a_p[p], b_p[p], u_p3, inv_L0_p, inv_degree_n, dJ_n, out_n3)
-
-
-@numba.njit(cache=True)
-def spring_response(dd_p3, a_p, b_p, u_p3, c_p, kd_p, kl_p, inv_L0_p, inv_degree_n, dispersive, out_n3, dJ_n, dS_p):
-    """out_n3 = -delta f_n3 and dS_p = delta S_p for the spring vector changes dd_p3 (compiled)."""
-    out_n3[:] = 0.0
-    dJ_n[:] = 0.0
-    for p in range(a_p.size):
-        dS_p[p] = -kd_p[p] * _spring_term(p, a_p[p], b_p[p], dd_p3[p, 0], dd_p3[p, 1], dd_p3[p, 2],
-                                          u_p3, c_p, kd_p, kl_p, dispersive, out_n3, dJ_n)
-    if dispersive:
-        for p in range(a_p.size):
-            dS_p[p] -= _redistributed_term(p, a_p[p], b_p[p], u_p3, inv_L0_p, inv_degree_n, dJ_n, out_n3)
+    the linear response to the spring vector changes delta d_p = v_b - v_a."""
+    _linear_response(v_n3, np.empty((0, 3)), True, a_p, b_p, u_p3, c_p, kd_p, kl_p, inv_L0_p, inv_degree_n,
+                     dispersive, out_n3, dJ_n, np.empty(0))
 
 
 @numba.njit(cache=True)
@@ -176,7 +165,7 @@ class Linearisation:
         if dd_p3.shape != self.u_p3.shape:
             raise ValueError(f"spring vector changes have shape {dd_p3.shape}, expected {self.u_p3.shape}")
         out_n3, dS_p = np.empty((self.n_nodes, 3)), np.empty(len(self.a_p))
-        spring_response(dd_p3, *self.args(), out_n3, self._dJ_n, dS_p)
+        _linear_response(out_n3, dd_p3, False, *self.args(), out_n3, self._dJ_n, dS_p)
         # virial_ij = -L (S u_i u_j): delta = -L [(dS - c e) u_i u_j + c (dd_i u_j + u_i dd_j)]
         u_p3, c_p = self.u_p3, self.c_p
         e_p = np.einsum("pc,pc->p", u_p3, dd_p3)

@@ -57,7 +57,7 @@ def main():
     print(f"machine: {machine()}; threads: {threads}")
     print(f"{'side':>5} {'nodes':>6} {'springs':>8} {'ours s':>8} {'matscipy s':>10} {'ratio':>6} "
           f"{'|dC|/err':>8} {'|dC|/C':>8} {'FD aff':>8} {'FD rel':>8} {'asym':>7} {'K0 aff':>7} {'K0 rel':>7} {'K aff':>7} {'K rel':>7} {'nu rel':>6}")
-    for side in ((3.0,) if quick else (3.0, 4.5, 6.0)):
+    for side in ((3.0,) if quick else (3.0, 4.5, 6.0, 10.0)):
         atoms, table = periodic_network(side, seed=1)
         material = Material(K=100.0, nu=0.25)
         atoms.calc = MSMCalculator(table.with_stiffness(material, "k", atoms.get_volume()), D=0.0)

@@ -116,7 +116,7 @@ def test_symmetry_of_the_tensor(network):
     x_n3, box, springs = network
     for D, table, symmetric in ((0.0, springs, True), (0.3, springs, False),
                                 (0.3, springs.replace(stiffness=0.3 / springs.rest_length_p**2), True)):
-        result = elastic_tensor(periodic_atoms(x_n3, box, table, D))
+        result = elastic_tensor(periodic_atoms(x_n3, box, table, D), solver="direct")  # exact, no Krylov residual
         for C in (result.affine, result.relaxed):
             asymmetry = np.abs(C - C.T).max() / np.abs(C).max()
             assert (asymmetry < 1e-12) if symmetric else (asymmetry > 1e-3), (D, asymmetry)
