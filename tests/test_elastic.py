@@ -240,3 +240,32 @@ def test_sheared_cell_matches_strain_differences(network):
     assert np.abs(strain_differences(atoms, relax=True) - result.relaxed).max() < 1e-6 * scale
     assert np.abs(strain_differences(atoms, relax=False) - result.affine).max() < 1e-6 * scale
     assert np.abs(result.stress).max() > 1e-3 * scale  # a stressed reference
+
+
+def test_cli_prints_and_writes_the_tensor(network, capsys, tmp_path, monkeypatch):
+    """``ase-msm elastic``: the reader is stood in for (periodic network files come with
+    random_network(pbc=True)); the tensor, moduli and JSON are the library's."""
+    import json
+
+    from ase_msm import aseio, cli
+
+    x_n3, box, springs = network
+    monkeypatch.setattr(aseio, "read_msm_network", lambda path: periodic_atoms(x_n3, box, springs, 0.0))
+    path = tmp_path / "net.npz"
+    path.write_bytes(b"stand-in")
+    target = tmp_path / "c.json"
+    assert cli.main(["elastic", str(path), "--nu", "0.4", "--json", str(target)]) == 0
+    out = capsys.readouterr().out
+    expected = elastic_tensor(periodic_atoms(x_n3, box, springs, Material(K=1.0, nu=0.4).D))
+    data = json.loads(target.read_text())
+    assert np.allclose(data["relaxed"], expected.relaxed, rtol=1e-12, atol=1e-12)
+    assert data["relaxed_moduli"]["K"] == pytest.approx(expected.K, rel=1e-12)
+    assert f"{expected.K:10.5g}" in out and "relaxed d sigma / d e" in out and "D = 0.642857" in out
+    assert cli.main(["elastic", str(path), "--affine", "--D", "0.2"]) == 0
+    out = capsys.readouterr().out
+    assert "affine d sigma / d e" in out and "relaxed" not in out and "D = 0.2," in out
+    assert cli.main(["elastic", str(path), "--quiet"]) == 0
+    assert capsys.readouterr().out == ""
+    from test_cli_args import exits_with_usage_error
+
+    exits_with_usage_error(capsys, ["elastic", str(path), "--json", str(target)], "exists; pass --overwrite")
