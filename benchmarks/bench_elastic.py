@@ -2,7 +2,7 @@
 
 Run: OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python benchmarks/bench_elastic.py [--quick]
 
-Per box: nodes, springs; at D = 0 the time of ``elastic_tensor`` (best of 3, warm) and of matscipy's
+Per box: nodes, springs; at D = 0 the CPU time of ``elastic_tensor`` (best of 3, warm) and of matscipy's
 ``fit_elastic_constants`` (triclinic, FIRE to fmax 1e-6, delta 1e-3, 5 steps per pattern; one run,
 same process) with their ratio, and the largest |C_ours - C_matscipy| over matscipy's fitting error and
 over max |C|; at D != 0 (nu = 0.4) the largest relative difference to central finite strain differences
@@ -41,11 +41,13 @@ def periodic_network(side, seed, min_dist=0.46, cutoff=0.885):
 
 
 def timed(function, repeat=1):
+    """(best CPU seconds of this process, result): CPU time, which the other jobs of a shared
+    machine do not inflate as they do wall time (one thread each way)."""
     best, result = np.inf, None
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = time.process_time()
         result = function()
-        best = min(best, time.perf_counter() - t)
+        best = min(best, time.process_time() - t)
     return best, result
 
 
@@ -55,7 +57,7 @@ def main():
     quick = "--quick" in sys.argv
     threads = {k: os.environ.get(k, "unset") for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "NUMBA_NUM_THREADS")}
     print(f"machine: {machine()}; threads: {threads}")
-    print(f"{'side':>5} {'nodes':>6} {'springs':>8} {'ours s':>8} {'matscipy s':>10} {'ratio':>6} "
+    print(f"{'side':>5} {'nodes':>6} {'springs':>8} {'ours cpu s':>10} {'matscipy':>8} {'ratio':>6} "
           f"{'|dC|/err':>8} {'|dC|/C':>8} {'FD aff':>8} {'FD rel':>8} {'asym':>7} {'K0 aff':>7} {'K0 rel':>7} {'K aff':>7} {'K rel':>7} {'nu rel':>6}")
     for side in ((3.0,) if quick else (3.0, 4.5, 6.0, 10.0)):
         atoms, table = periodic_network(side, seed=1)
@@ -75,7 +77,7 @@ def main():
         fd_affine = np.abs(strain_differences(atoms, False) - tensor.affine).max() / scale
         fd_relaxed = np.abs(strain_differences(atoms, True) - tensor.relaxed).max() / scale
         asymmetry = np.abs(tensor.relaxed - tensor.relaxed.T).max() / scale
-        print(f"{side:5.1f} {len(atoms):6d} {len(table):8d} {ours:8.3f} {theirs:10.2f} {theirs / ours:6.0f} "
+        print(f"{side:5.1f} {len(atoms):6d} {len(table):8d} {ours:10.3f} {theirs:8.2f} {theirs / ours:6.0f} "
               f"{np.max(diff / np.maximum(C_err, 1e-300)):8.2f} {diff.max() / np.abs(C).max():8.1e} "
               f"{fd_affine:8.1e} {fd_relaxed:8.1e} {asymmetry:7.1e} {K0_affine:7.3f} {K0_relaxed:7.3f} "
               f"{moduli(tensor.affine)['K'] / material.K:7.3f} {tensor.K / material.K:7.3f} {tensor.nu:6.3f}")
