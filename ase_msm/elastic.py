@@ -19,8 +19,8 @@ not be symmetric.
     affine:   B_aff[:, J] = delta W(eps_J d_p) / V - sigma tr(eps_J)
     relaxed:  H u_J = delta f(eps_J d_p),   B_rel[:, J] = B_aff[:, J] + delta W(u_b - u_a) / V
 
-H = -df/dx is non-symmetric for D != 0; it is solved as a general system (sparse LU, or
-``krylov``'s BiCGSTAB, CG for D = 0, for large bodies).  Its null space in a periodic body is the rigid
+H = -df/dx is non-symmetric for D != 0; it is solved as a general system (``krylov``'s
+BiCGSTAB, CG for D = 0; sparse LU for small bodies).  Its null space in a periodic body is the rigid
 translations (of H and of H^T: the forces are pairwise opposite, so sum_n delta f_n = 0), so
 one node is pinned and its three equations, implied by the others, are dropped.  The relaxed
 tensor needs the reference in equilibrium (zero forces); the affine one does not.  For D = 0
@@ -175,16 +175,16 @@ def elastic_tensor(atoms, relaxed: bool = True, fmax: float | None = None, solve
 
     ``relaxed``: also the relaxed tensor (the nodes' non-affine relaxation, solved on the
     analytic Jacobian; needs the reference in equilibrium: max |f_n| <= ``fmax``, default
-    1e-6 mean(k_p L0_p)).  ``solver``: "direct" (sparse LU of H), "krylov" (CG for D = 0,
-    else BiCGSTAB, block Jacobi; relative residual ``rtol``; for large bodies), "auto" (direct up to DIRECT_MAX_NODES
-    nodes).  Constraints are refused (every node moves).  See the module docstring for
+    1e-6 mean(k_p L0_p)).  ``solver``: "direct" (sparse LU of H, exact), "krylov" (CG for
+    D = 0, else BiCGSTAB, block Jacobi, to the relative residual ``rtol``), "auto" (direct up
+    to DIRECT_MAX_NODES nodes).  Constraints are refused (every node moves).  See the module docstring for
     the definition (d sigma / d e, engineering shear strain; the Birch coefficients when
     the reference is stressed).
     """
     if solver not in SOLVERS:
         raise ValueError(f"solver={solver!r}; choose one of {SOLVERS}")
     calc, cell = _check_atoms(atoms)
-    last: KernelPass = calc.kernel_pass(atoms)
+    last: KernelPass = calc.kernel_pass(atoms, springs=True)  # with S_p and L_p
     arrays, volume = calc.arrays, abs(float(np.linalg.det(cell)))
     lin = Linearisation(last.positions, arrays, last.S_p, last.L_p, cell=cell)
     d_p3 = arrays.spring_vectors(last.positions, cell)
