@@ -269,3 +269,18 @@ def test_cli_prints_and_writes_the_tensor(network, capsys, tmp_path, monkeypatch
     from test_cli_args import exits_with_usage_error
 
     exits_with_usage_error(capsys, ["elastic", str(path), "--json", str(target)], "exists; pass --overwrite")
+
+
+def test_scene_output_elastic_needs_a_periodic_network_file(tmp_path):
+    from ase_msm import random_network
+    from ase_msm.scenes import SceneError, run_scene, scene_from_dict
+    from ase_msm.scenes.plan import effects
+
+    with pytest.raises(SceneError, match='network.kind = "random": output elastic needs a periodic network'):
+        scene_from_dict(dict(outputs=["elastic"]))
+    path = str(tmp_path / "free.npz")
+    random_network(box=(4.0, 4.0, 4.0), seed=1).save(path)
+    scene = scene_from_dict(dict(outputs=["elastic", "kl_score"], network=dict(kind="file", path=path)))
+    assert effects(scene) == ["network", "stiffness", "kl_score", "elastic"]  # no load, no relaxation
+    with pytest.raises(SceneError, match="outputs elastic: elastic_tensor needs a periodic network"):
+        run_scene(scene)

@@ -20,7 +20,8 @@ SECONDS = {"network": 0.2, "stiffness": 0.01, "tuning kL-tune": 0.1, "tuning ikL
            "bonds line": 0.035, "load": 0.002, "bulk_stress scaled": 0.003, "line stress scaled": 0.012,
            "line strain scaled": 0.01, "relax newton": 0.1, "relax fire": 0.6, "relax lbfgs": 0.6,
            "bonds nodes": 0.5, "bulk_stress": 0.003, "line stress": 0.012, "line strain": 0.01,
-           "node stress": 0.04, "young": 0.003, "poisson": 0.002, "spring_forces": 1.0, "trajectory": 0.03}
+           "node stress": 0.04, "young": 0.003, "poisson": 0.002, "spring_forces": 1.0, "trajectory": 0.03,
+           "elastic": 0.8}  # elastic: a periodic 10^3 cell (49k springs), Krylov, D = 0
 FIXED = ("bonds line", "line stress scaled", "line strain scaled", "line stress", "line strain")
 # relaxation time ~ springs^GROWTH (Newton: its Krylov iterations grow too; FIRE / LBFGS: steps ~ the box side)
 GROWTH = {"newton": 1.3, "fire": 4.0 / 3.0, "lbfgs": 4.0 / 3.0}
@@ -49,9 +50,8 @@ def effects(scene):
     plan = ["network", "stiffness"]
     if scene.stiffness.variant in ("kL-tune", "ikL-tune"):
         plan.append(f"tuning {scene.stiffness.variant}")
-    if "kl_score" in outputs:
-        plan.append("kl_score")
-    if not [o for o in outputs if o != "kl_score"]:
+    plan += [o for o in ("kl_score", "elastic") if o in outputs]  # on the unloaded network
+    if not [o for o in outputs if o not in ("kl_score", "elastic")]:
         return plan
     if "hardy_line" in outputs or "strain_line" in outputs:
         plan.append("bonds line")

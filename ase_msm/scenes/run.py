@@ -15,6 +15,7 @@ from ase.optimize import FIRE, LBFGS
 
 from .. import measures, springview
 from ..calculator import MSMCalculator
+from ..elastic import elastic_tensor, moduli
 from ..hardy import HardyProbes, node_probes
 from ..loads import expand, uniaxial_atoms
 from ..network import Network, cubic_lattice_network, random_network
@@ -137,8 +138,10 @@ def run_scene(scene, logfile=None, cache=None, overwrite=False):
                                 S_kL=tuning.s_kl[-1])
     if "kl_score" in outputs:
         metrics["kl_score"] = dict(S_kL=run.effect("kl_score", lambda: measures.kl_score(network, springs)))
+    if "elastic" in outputs:
+        metrics["elastic"] = run.effect("elastic", lambda: elastic_metrics(network, springs, material))
     atoms = network.atoms
-    if outputs - {"kl_score"}:
+    if outputs - {"kl_score", "elastic"}:
         atoms = _mechanics(run, scene, network, springs, material, paths, overwrite, keys)
     # the final state, for a database row or a sweep's Figure 3 (not written to the JSON)
     report["state"] = dict(network=network, springs=springs, atoms=atoms, material=material)
@@ -230,6 +233,22 @@ def _profile(probes, scaled, relaxed, theory, axis):
         out.update(Delta_t_scaled=measures.deviation(scaled, theory),
                    Delta_t_relaxed=measures.deviation(relaxed, theory))
     return out
+
+
+def elastic_metrics(network, springs, material):
+    """The elastic tensor of the unloaded periodic network (``ase_msm.elastic``): the relaxed
+    moduli, their ratios to the material's, the affine K and nu, and both tensors."""
+    atoms = network.make_atoms(constrained=False)
+    atoms.calc = MSMCalculator(springs, material=material)
+    try:
+        result = elastic_tensor(atoms)
+    except ValueError as error:  # a free network from a file, floppy modes
+        raise SceneError(f"outputs elastic: {error}") from error
+    relaxed, affine = result.moduli, moduli(result.affine)
+    return dict(K=relaxed["K"], G=relaxed["G"], E=relaxed["E"], nu=relaxed["nu"], K_ratio=relaxed["K"] / material.K,
+                E_ratio=relaxed["E"] / material.E, nu_set=material.nu, zener=relaxed["zener"],
+                anisotropy=relaxed["universal_anisotropy"], K_affine=affine["K"], nu_affine=affine["nu"],
+                relaxed=result.relaxed.tolist(), affine=result.affine.tolist())
 
 
 def _young(atoms, network, strain, material):

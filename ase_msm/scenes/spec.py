@@ -14,7 +14,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 OUTPUTS = ("bulk_stress", "hardy_line", "hardy_nodes", "strain_line", "kl_score", "young", "poisson",
-           "spring_forces", "trajectory")
+           "spring_forces", "trajectory", "elastic")
 VARIANTS = ("k const", "kL const", "kL-tune", "ikL-tune")
 TUNING_OPTIONS = {"kL-tune": ("eps", "clamp", "target", "min_change", "max_iter", "keep_modulus", "method"),
                   "ikL-tune": ("eps", "clamp", "target", "min_change", "max_iter", "keep_modulus", "method",
@@ -203,6 +203,9 @@ def _check_scene(scene, source):
     uniaxial = [o for o in scene.outputs if o in UNIAXIAL_OUTPUTS]
     if uniaxial and scene.load.kind != "uniaxial":
         _fail(source, "load.kind", scene.load.kind, f"outputs {uniaxial} need load.kind = 'uniaxial'")
+    if "elastic" in scene.outputs and scene.network.kind != "file":
+        _fail(source, "network.kind", scene.network.kind, "output elastic needs a periodic network: network.kind = "
+              "'file' with a periodic network file (random_network(..., pbc=True).save)")
     if not -1.0 < scene.load.strain < 1.0:
         _fail(source, "load.strain", scene.load.strain, "must lie in (-1, 1)")
     if scene.network.kind == "file" and not scene.network.path:
