@@ -242,33 +242,31 @@ def test_sheared_cell_matches_strain_differences(network):
     assert np.abs(result.stress).max() > 1e-3 * scale  # a stressed reference
 
 
-def test_cli_prints_and_writes_the_tensor(network, capsys, tmp_path, monkeypatch):
-    """``ase-msm elastic``: the reader is stood in for (periodic network files come with
-    random_network(pbc=True)); the tensor, moduli and JSON are the library's."""
+def test_cli_prints_and_writes_the_tensor(periodic_file, capsys, tmp_path):
+    """``ase-msm elastic`` on a periodic network file: the tensor, moduli and JSON are the library's."""
     import json
 
-    from ase_msm import aseio, cli
+    from ase_msm import cli
 
-    x_n3, box, springs = network
-    monkeypatch.setattr(aseio, "read_msm_network", lambda path: periodic_atoms(x_n3, box, springs, 0.0))
-    path = tmp_path / "net.npz"
-    path.write_bytes(b"stand-in")
+    path, net, springs = periodic_file
     target = tmp_path / "c.json"
-    assert cli.main(["elastic", str(path), "--nu", "0.4", "--json", str(target)]) == 0
+    assert cli.main(["elastic", path, "--nu", "0.4", "--json", str(target)]) == 0
     out = capsys.readouterr().out
-    expected = elastic_tensor(periodic_atoms(x_n3, box, springs, Material(K=1.0, nu=0.4).D))
+    atoms = net.make_atoms(constrained=False)
+    atoms.calc = MSMCalculator(springs, D=Material(K=1.0, nu=0.4).D)
+    expected = elastic_tensor(atoms)
     data = json.loads(target.read_text())
     assert np.allclose(data["relaxed"], expected.relaxed, rtol=1e-12, atol=1e-12)
     assert data["relaxed_moduli"]["K"] == pytest.approx(expected.K, rel=1e-12)
     assert f"{expected.K:10.5g}" in out and "relaxed d sigma / d e" in out and "D = 0.642857" in out
-    assert cli.main(["elastic", str(path), "--affine", "--D", "0.2"]) == 0
+    assert cli.main(["elastic", path, "--affine", "--D", "0.1"]) == 0
     out = capsys.readouterr().out
-    assert "affine d sigma / d e" in out and "relaxed" not in out and "D = 0.2," in out
-    assert cli.main(["elastic", str(path), "--quiet"]) == 0
-    assert capsys.readouterr().out == ""
+    assert "affine d sigma / d e" in out and "relaxed" not in out and "D = 0.1," in out
+    assert cli.main(["elastic", path, "--quiet", "--json", str(tmp_path / "d.json")]) == 0  # the file's D
+    assert capsys.readouterr().out == "" and json.loads((tmp_path / "d.json").read_text())["D"] == 0.2
     from test_cli_args import exits_with_usage_error
 
-    exits_with_usage_error(capsys, ["elastic", str(path), "--json", str(target)], "exists; pass --overwrite")
+    exits_with_usage_error(capsys, ["elastic", path, "--json", str(target)], "exists; pass --overwrite")
 
 
 def test_scene_output_elastic_needs_a_periodic_network_file(tmp_path):
@@ -284,3 +282,68 @@ def test_scene_output_elastic_needs_a_periodic_network_file(tmp_path):
     assert effects(scene) == ["network", "stiffness", "kl_score", "elastic"]  # no load, no relaxation
     with pytest.raises(SceneError, match="outputs elastic: elastic_tensor needs a periodic network"):
         run_scene(scene)
+
+
+@pytest.fixture(scope="module")
+def periodic_file(tmp_path_factory):
+    """random_network(pbc=True), Eq. 15 over the cell, saved with D = 0.2."""
+    from ase_msm import random_network
+
+    net = random_network(box=(2.8, 2.8, 2.8), seed=2, pbc=True)
+    springs = net.with_stiffness(Material(K=50.0, nu=0.25), "kL")
+    path = str(tmp_path_factory.mktemp("periodic") / "net.npz")
+    net.save(path, D=0.2, springs=springs)
+    return path, net, springs
+
+
+def test_scene_output_elastic_on_a_periodic_network(periodic_file):
+    from ase_msm.scenes import run_scene, scene_from_dict
+
+    path, net, springs = periodic_file
+    scene = scene_from_dict(dict(outputs=["elastic"], network=dict(kind="file", path=path),
+                                 material=dict(K=50.0, nu=0.3)))
+    report = run_scene(scene)
+    assert report["effects"] == ["network", "stiffness", "elastic"]
+    material = Material(K=50.0, nu=0.3)
+    atoms = net.make_atoms(constrained=False)
+    atoms.calc = MSMCalculator(net.with_stiffness(material, "k"), material=material)
+    expected = elastic_tensor(atoms)
+    metrics = report["metrics"]["elastic"]
+    assert metrics["K"] == pytest.approx(expected.K, rel=1e-12)
+    assert metrics["K_ratio"] == pytest.approx(expected.K / 50.0, rel=1e-12)
+    assert 0.5 < metrics["K_ratio"] < 1.0 and metrics["K_affine"] == pytest.approx(50.0, rel=0.01)  # Eq. 15: affine
+
+
+def wrapped_tensors(periodic_file, evaluate_between):
+    path, net, springs = periodic_file
+    atoms = net.make_atoms(constrained=False)
+    atoms.calc = MSMCalculator(springs, D=0.2)
+    before = elastic_tensor(atoms, solver="direct")
+    atoms.positions += [1.3, -0.4, 2.2]  # a rigid translation, then wrapped into the cell
+    if evaluate_between:
+        atoms.get_forces()
+    atoms.wrap()
+    return before.relaxed, elastic_tensor(atoms, solver="direct").relaxed
+
+
+def test_translating_and_wrapping_changes_nothing(periodic_file):
+    """The tensor is unchanged by a translation and atoms.wrap() (springs through the nearest images)."""
+    before, after = wrapped_tensors(periodic_file, evaluate_between=True)
+    assert np.allclose(after, before, rtol=0, atol=1e-11 * np.abs(before).max())
+
+
+@pytest.mark.xfail(strict=True, raises=ValueError, reason="calculator re-images only nodes whose cell image changed: a "
+                   "translation and wrap between two passes leaves every image 0 and the shifts stale (forces ~400 eV/Å)")
+def test_translating_and_wrapping_in_one_step_changes_nothing(periodic_file):
+    before, after = wrapped_tensors(periodic_file, evaluate_between=False)
+    assert np.allclose(after, before, rtol=0, atol=1e-11 * np.abs(before).max())
+
+
+def test_library_lattice_has_the_analytic_tensor():
+    from ase_msm import cubic_lattice_network
+
+    lattice = cubic_lattice_network((4, 4, 4), spacing=1.2, pbc=True)
+    atoms = lattice.make_atoms(constrained=False)
+    atoms.calc = MSMCalculator(lattice.springs.replace(stiffness=np.where(lattice.springs.rest_length_p < 1.3, 2.0, 0.7)),
+                               D=0.3)
+    assert np.allclose(elastic_tensor(atoms).relaxed, lattice_tensor(1.2, 2.0, 0.7, 0.3), rtol=0, atol=1e-10)
