@@ -8,14 +8,14 @@ matscipy's neighbour lists) has the vector
 A free body has no shifts (``shift_p3 is None``): d_p = x_b - x_a.  ``spring_vectors``
 is the numpy form; ``spring_vector`` the compiled one, inlined in the numba loops of the
 kernel and the Jacobian (with ``periodic`` a compile-time constant, a free body reads no
-shifts).  Wrapping a node into the cell moves it by a lattice vector and changes its
-springs' shifts by the opposite amount, so a periodic body's springs are those of its
-table, not of the current minimum image: the spring table is the topology.  The
-calculator re-images them (``follow_images``, ``nearest_shifts``: each spring through the
-nearest image of its nodes, as MD codes treat bonds) whenever a node has changed cell image
-(``cell_images``; only that node's springs), so ``atoms.wrap()`` or a node moved by a lattice vector changes
-nothing; this needs every spring shorter than half the cell (true for a network built
-with cutoff < box / 2 until a spring stretches to half the box).
+shifts).  The table says which nodes a spring joins and the shifts it was built with.
+Wrapping a node into the cell (``atoms.wrap()``) moves it by a lattice vector, which would
+change its springs' vectors under fixed shifts; so the calculator forms the springs of a
+node that changed cell image through the nearest image of their nodes again
+(``follow_images``, ``nearest_shifts``, as MD codes treat bonds; ``cell_images`` finds
+the nodes), and a wrap or a node moved by a lattice vector changes nothing.  This needs
+every spring shorter than half the cell (true for a network built with cutoff < box / 2
+until a spring stretches to half the box; a longer one raises).
 """
 import numba
 import numpy as np
