@@ -71,7 +71,7 @@ class MSMCalculator(Calculator):
     discard_results_on_any_change = True
     nolabel = True
     _pass = None  # the last KernelPass, valid for self.atoms
-    _images = None  # a periodic table's node cell images at the last pass (``geometry.follow_images``)
+    _anchors = None  # a periodic table's scaled node positions when last imaged (``geometry.follow_images``)
     _springs_wanted = False  # the next pass stores S_p and L_p (kernel_pass(springs=True))
     threaded = False  # True: forces on numba's threads (benchmarks/peers.py --threads; docs/performance.md)
 
@@ -115,7 +115,7 @@ class MSMCalculator(Calculator):
             raise ValueError("give exactly one of material= or D=")
         changed = super().set(**kwargs)
         if changed:
-            self._arrays = self._images = None
+            self._arrays = self._anchors = None
             self._pass = None
         return changed
 
@@ -221,7 +221,8 @@ class MSMCalculator(Calculator):
         cell = self.spring_cell(self.atoms)
         if cell is not None:  # periodic springs through the nearest images of their nodes
             shift_p3 = self.arrays.shift_p3
-            self._images, new_p3 = follow_images(self.atoms.positions, self.springs.pairs_p2, cell, self._images, shift_p3)
+            self._anchors, new_p3 = follow_images(self.atoms.positions, self.springs.pairs_p2, cell, self._anchors,
+                                                  shift_p3)
             if new_p3 is not shift_p3:
                 self._arrays = self.arrays.with_shifts(new_p3)
         last = KernelPass(self.atoms.positions, self.arrays, self.min_length_ratio, node_virials, self.threaded, cell,

@@ -11,9 +11,9 @@ kernel and the Jacobian (with ``periodic`` a compile-time constant, a free body 
 shifts).  The table says which nodes a spring joins and the shifts it was built with.
 Wrapping a node into the cell (``atoms.wrap()``) moves it by a lattice vector, which would
 change its springs' vectors under fixed shifts; so the calculator forms the springs of a
-node that changed cell image through the nearest image of their nodes again
-(``follow_images``, ``nearest_shifts``, as MD codes treat bonds; ``cell_images`` finds
-the nodes), and a wrap or a node moved by a lattice vector changes nothing.  This needs
+node that jumped (by a quarter cell or more since its springs were imaged) through the
+nearest image of their nodes again (``follow_images``, ``nearest_shifts``, as MD codes
+treat bonds), and a wrap or a node moved by a lattice vector changes nothing.  This needs
 every spring shorter than half the cell (true for a network built with cutoff < box / 2
 until a spring stretches to half the box; a longer one raises).
 """
@@ -52,11 +52,6 @@ def _scaled(positions_n3, cell):
     return np.asarray(positions_n3, dtype=np.float64) @ np.linalg.inv(check_cell(cell, True))
 
 
-def cell_images(positions_n3, cell) -> np.ndarray:
-    """The cell image each node lies in: the floor of its scaled coordinates, int (N, 3)."""
-    return np.floor(_scaled(positions_n3, cell)).astype(np.int64)
-
-
 def nearest_shifts(positions_n3, pairs_p2, cell) -> np.ndarray:
     """Each spring's cell shift to the nearest image of b seen from a (scaled coordinates:
     S_p = -rint(s_b - s_a)), int8 (P, 3); the table's own shifts while no node has left the
@@ -89,22 +84,29 @@ def spring_midpoints(positions_n3, pairs_p2, shift_p3=None, cell=None) -> np.nda
     return (fractional_p3 - np.floor(fractional_p3)) @ check_cell(cell, True)
 
 
-def follow_images(positions_n3, pairs_p2, cell, images_n3=None, shift_p3=None):
-    """(the nodes' cell images, the springs' shifts) at ``positions_n3``: every spring through
-    the nearest image when ``images_n3`` (those of the last call) is None, else only the springs
-    of the nodes whose image changed, the others keeping ``shift_p3``; ``shift_p3`` itself
-    when no shift changed."""
-    now_n3 = cell_images(positions_n3, cell)
-    if images_n3 is None:
-        new_p3 = nearest_shifts(positions_n3, pairs_p2, cell)
+JUMP = 0.25  # a node that moved this far (in cell lengths, along a cell vector) since it was imaged is imaged again
+
+
+def follow_images(positions_n3, pairs_p2, cell, anchors_n3=None, shift_p3=None):
+    """(anchors, the springs' shifts) at ``positions_n3``: every spring through the nearest image
+    when ``anchors_n3`` (the nodes' scaled positions when their springs were last imaged) is
+    None, else only the springs of the nodes that moved by more than ``JUMP`` cells since then
+    (a wrap moves a node by a whole cell; a spring shorter than half the cell keeps its image
+    under any smaller motion), the others keeping ``shift_p3``; ``shift_p3`` itself when no
+    shift changed."""
+    s_n3 = _scaled(positions_n3, cell)
+    if anchors_n3 is None:
+        anchors_n3, new_p3 = s_n3, nearest_shifts(positions_n3, pairs_p2, cell)
     else:
-        moved_n = np.any(now_n3 != images_n3, axis=1)
+        moved_n = np.any(np.abs(s_n3 - anchors_n3) > JUMP, axis=1)
         if not moved_n.any():
-            return now_n3, shift_p3
+            return anchors_n3, shift_p3
+        anchors_n3 = anchors_n3.copy()
+        anchors_n3[moved_n] = s_n3[moved_n]
         p = np.flatnonzero(moved_n[pairs_p2[:, 0]] | moved_n[pairs_p2[:, 1]])
         new_p3 = np.array(shift_p3)
         new_p3[p] = nearest_shifts(positions_n3, pairs_p2[p], cell)
-    return now_n3, (shift_p3 if shift_p3 is not None and np.array_equal(new_p3, shift_p3) else new_p3)
+    return anchors_n3, (shift_p3 if shift_p3 is not None and np.array_equal(new_p3, shift_p3) else new_p3)
 
 
 @numba.njit(inline="always")

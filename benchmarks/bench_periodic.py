@@ -10,7 +10,7 @@ Table 2, free against periodic paper cubes (seed 1): node counts and RSA time fo
 rules, springs per inner node at ``attempts=40``, one ``KernelPass`` (D != 0, nu = 0.4) and one
 ``atoms.get_forces()`` after a small move, and the calculator's re-imaging
 (``geometry.follow_images``: every spring at the first pass, then a check per pass and the
-springs of the nodes that changed cell image).
+springs of the nodes that jumped by a quarter cell or more).
 Best of --repeat.
 
 Run: python benchmarks/bench_periodic.py [--repeat 7]
@@ -28,7 +28,7 @@ from matscipy.neighbours import neighbour_list  # noqa: E402
 
 from ase_msm import Material, MSMCalculator, random_network  # noqa: E402
 from ase_msm.forces import KernelPass  # noqa: E402
-from ase_msm.geometry import cell_images, follow_images  # noqa: E402
+from ase_msm.geometry import _scaled, follow_images  # noqa: E402
 from ase_msm.pairs import pairs_within, periodic_pairs_within  # noqa: E402
 from ase_msm.rsa import PAPER_ATTEMPTS, random_points  # noqa: E402
 
@@ -79,11 +79,11 @@ def _free_and_periodic(repeat):
     rows.append(("KernelPass, D != 0 (ms)", *[f"{t * 1e3:.2f}" for t in passes]))
     rows.append(("get_forces after a move (ms)", *[f"{t * 1e3:.2f}" for t in calls]))
     x_n3, pairs_p2, cell, shift_p3 = nets[1].positions, nets[1].springs.pairs_p2, nets[1].cell, nets[1].springs.shift_p3
-    images_n3, jumped_n3 = cell_images(x_n3, cell), x_n3.copy()
+    anchors_n3, jumped_n3 = _scaled(x_n3, cell), x_n3.copy()
     jumped_n3[5] += cell[1]
     for name, args in (("first pass, every spring", (x_n3, pairs_p2, cell)),
-                       ("no node changed image", (x_n3, pairs_p2, cell, images_n3, shift_p3)),
-                       ("one node changed image", (jumped_n3, pairs_p2, cell, images_n3, shift_p3))):
+                       ("no node jumped", (x_n3, pairs_p2, cell, anchors_n3, shift_p3)),
+                       ("one node jumped a cell", (jumped_n3, pairs_p2, cell, anchors_n3, shift_p3))):
         rows.append((f"follow_images, {name} (ms)", "-", f"{_best(lambda a=args: follow_images(*a), repeat) * 1e3:.2f}"))
     return rows
 

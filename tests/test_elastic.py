@@ -332,8 +332,6 @@ def test_translating_and_wrapping_changes_nothing(periodic_file):
     assert np.allclose(after, before, rtol=0, atol=1e-11 * np.abs(before).max())
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError, reason="calculator re-images only nodes whose cell image changed: a "
-                   "translation and wrap between two passes leaves every image 0 and the shifts stale (forces ~400 eV/Å)")
 def test_translating_and_wrapping_in_one_step_changes_nothing(periodic_file):
     before, after = wrapped_tensors(periodic_file, evaluate_between=False)
     assert np.allclose(after, before, rtol=0, atol=1e-11 * np.abs(before).max())
