@@ -274,8 +274,10 @@ def test_scene_output_elastic_needs_a_periodic_network_file(tmp_path):
     from ase_msm.scenes import SceneError, run_scene, scene_from_dict
     from ase_msm.scenes.plan import effects
 
-    with pytest.raises(SceneError, match='network.kind = "random": output elastic needs a periodic network'):
+    with pytest.raises(SceneError, match="network.pbc = false: output elastic needs a periodic network"):
         scene_from_dict(dict(outputs=["elastic"]))
+    with pytest.raises(SceneError, match=r"network.pbc = true: outputs \['bulk_stress'\] load the body at its borders"):
+        scene_from_dict(dict(outputs=["elastic", "bulk_stress"], network=dict(pbc=True)))
     path = str(tmp_path / "free.npz")
     random_network(box=(4.0, 4.0, 4.0), seed=1).save(path)
     scene = scene_from_dict(dict(outputs=["elastic", "kl_score"], network=dict(kind="file", path=path)))
@@ -312,6 +314,9 @@ def test_scene_output_elastic_on_a_periodic_network(periodic_file):
     assert metrics["K"] == pytest.approx(expected.K, rel=1e-12)
     assert metrics["K_ratio"] == pytest.approx(expected.K / 50.0, rel=1e-12)
     assert 0.5 < metrics["K_ratio"] < 1.0 and metrics["K_affine"] == pytest.approx(50.0, rel=0.01)  # Eq. 15: affine
+    built = run_scene(scene_from_dict(dict(outputs=["elastic"], material=dict(K=50.0, nu=0.3),
+                                           network=dict(box=[2.8, 2.8, 2.8], seed=2, pbc=True))))
+    assert built["metrics"]["elastic"]["K"] == metrics["K"]  # network.pbc = true builds the same periodic network
 
 
 def wrapped_tensors(periodic_file, evaluate_between):

@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 
-from .spec import material_of
+from .spec import UNLOADED_OUTPUTS, material_of
 
 SCALED = {"bulk_stress": "bulk_stress scaled", "hardy_line": "line stress scaled",
           "strain_line": "line strain scaled"}
@@ -50,8 +50,8 @@ def effects(scene):
     plan = ["network", "stiffness"]
     if scene.stiffness.variant in ("kL-tune", "ikL-tune"):
         plan.append(f"tuning {scene.stiffness.variant}")
-    plan += [o for o in ("kl_score", "elastic") if o in outputs]  # on the unloaded network
-    if not [o for o in outputs if o not in ("kl_score", "elastic")]:
+    plan += [o for o in UNLOADED_OUTPUTS if o in outputs]
+    if not [o for o in outputs if o not in UNLOADED_OUTPUTS]:
         return plan
     if "hardy_line" in outputs or "strain_line" in outputs:
         plan.append("bonds line")

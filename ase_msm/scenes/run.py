@@ -24,7 +24,7 @@ from ..threads import one_blas_thread
 from ..tuning import ikl_tune, kl_tune
 from . import files as scene_files
 from .plan import cache_keys
-from .spec import TUNING_OPTIONS, SceneError, material_of
+from .spec import TUNING_OPTIONS, UNLOADED_OUTPUTS, SceneError, material_of
 
 COUNTS = Counter()  # process-wide: networks, tables, tunings, relaxations and bond matrices built
 
@@ -73,10 +73,10 @@ class Runner:
 
 def build_network(spec):
     if spec.kind == "lattice":
-        return cubic_lattice_network(spec.shape, spec.spacing)
+        return cubic_lattice_network(spec.shape, spec.spacing, pbc=spec.pbc)
     if spec.kind == "file":
         return Network.load(spec.path)
-    return random_network(spec.box, spec.min_dist, spec.cutoff, spec.seed, spec.max_rejections)
+    return random_network(spec.box, spec.min_dist, spec.cutoff, spec.seed, spec.max_rejections, pbc=spec.pbc)
 
 
 def build_table(network, material, stiffness):
@@ -141,7 +141,7 @@ def run_scene(scene, logfile=None, cache=None, overwrite=False):
     if "elastic" in outputs:
         metrics["elastic"] = run.effect("elastic", lambda: elastic_metrics(network, springs, material))
     atoms = network.atoms
-    if outputs - {"kl_score", "elastic"}:
+    if outputs - set(UNLOADED_OUTPUTS):
         atoms = _mechanics(run, scene, network, springs, material, paths, overwrite, keys)
     # the final state, for a database row or a sweep's Figure 3 (not written to the JSON)
     report["state"] = dict(network=network, springs=springs, atoms=atoms, material=material)

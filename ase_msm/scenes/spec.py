@@ -15,6 +15,7 @@ else:  # pragma: no cover
 
 OUTPUTS = ("bulk_stress", "hardy_line", "hardy_nodes", "strain_line", "kl_score", "young", "poisson",
            "spring_forces", "trajectory", "elastic")
+UNLOADED_OUTPUTS = ("kl_score", "elastic")  # computed on the unloaded network
 VARIANTS = ("k const", "kL const", "kL-tune", "ikL-tune")
 TUNING_OPTIONS = {"kL-tune": ("eps", "clamp", "target", "min_change", "max_iter", "keep_modulus", "method"),
                   "ikL-tune": ("eps", "clamp", "target", "min_change", "max_iter", "keep_modulus", "method",
@@ -37,6 +38,7 @@ class NetworkSpec:
     shape: list = field(default_factory=lambda: [10, 10, 10])
     spacing: float = 1.0
     path: str = ""
+    pbc: bool = False  # random or lattice: a periodic network (every node inner; outputs kl_score, elastic)
 
 
 @dataclass
@@ -203,9 +205,13 @@ def _check_scene(scene, source):
     uniaxial = [o for o in scene.outputs if o in UNIAXIAL_OUTPUTS]
     if uniaxial and scene.load.kind != "uniaxial":
         _fail(source, "load.kind", scene.load.kind, f"outputs {uniaxial} need load.kind = 'uniaxial'")
-    if "elastic" in scene.outputs and scene.network.kind != "file":
-        _fail(source, "network.kind", scene.network.kind, "output elastic needs a periodic network: network.kind = "
-              "'file' with a periodic network file (random_network(..., pbc=True).save)")
+    if "elastic" in scene.outputs and scene.network.kind != "file" and not scene.network.pbc:
+        _fail(source, "network.pbc", scene.network.pbc, "output elastic needs a periodic network: network.pbc = "
+              "true, or network.kind = 'file' with a periodic network file (random_network(..., pbc=True).save)")
+    loaded = [o for o in scene.outputs if o not in UNLOADED_OUTPUTS]
+    if scene.network.pbc and loaded:
+        _fail(source, "network.pbc", True, f"outputs {loaded} load the body at its borders; a periodic network has "
+              f"none (it takes {', '.join(UNLOADED_OUTPUTS)})")
     if not -1.0 < scene.load.strain < 1.0:
         _fail(source, "load.strain", scene.load.strain, "must lie in (-1, 1)")
     if scene.network.kind == "file" and not scene.network.path:
