@@ -22,8 +22,7 @@ import numpy as np  # noqa: E402
 
 from ase_msm import Material, MSMCalculator, random_network  # noqa: E402
 from ase_msm.elastic import elastic_tensor, moduli  # noqa: E402
-from ase_msm.tuning import ikl_tune, kl_const, kl_tune  # noqa: E402
-from ase_msm.tuning.elastic import elastic_tune  # noqa: E402
+from ase_msm.tuning import elastic_tune, ikl_tune, kl_const, kl_tune  # noqa: E402
 
 from bench_kernel import machine  # noqa: E402
 

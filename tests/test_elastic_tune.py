@@ -34,3 +34,25 @@ def test_unreachable_nu_and_free_tables_are_refused():
         elastic_tune(None, periodic_springs(), Material(K=1.0, nu=0.45), moduli=lambda n, s, D: (1.0, 1.0))
     with pytest.raises(ValueError, match="needs a periodic network"):
         elastic_tune(None, SpringTable([[0, 1]], 1.0, [1.0]), Material(K=1.0, nu=0.3))
+
+
+@pytest.mark.parametrize("nu", [0.4, -0.5])
+def test_a_tuned_periodic_network_delivers_the_material(nu):
+    """The real thing: relaxed K and nu of the tuned network are the material's, checked by a
+    fresh elastic tensor with the tuned table and D (not by the tuner's own bookkeeping)."""
+    from ase_msm import MSMCalculator, random_network
+    from ase_msm.elastic import elastic_tensor
+    from ase_msm.tuning import kl_const
+
+    network = random_network(box=(4.0, 4.0, 4.0), seed=3, pbc=True)
+    material = Material(K=100.0, nu=nu)
+    start = kl_const(network, material)[0]
+    atoms = network.make_atoms(constrained=False)
+    atoms.calc = MSMCalculator(start, material=material)
+    before = elastic_tensor(atoms)
+    assert abs(before.K / material.K - 1) > 0.01  # the untuned network misses the material
+    tuned, report = elastic_tune(network, start, material)
+    atoms.calc = MSMCalculator(tuned, D=report.D)
+    after = elastic_tensor(atoms)
+    assert after.K == pytest.approx(material.K, rel=1e-6) and after.nu == pytest.approx(nu, abs=1e-5)
+    assert len(report.history) <= 12

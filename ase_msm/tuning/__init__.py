@@ -14,15 +14,19 @@ the relative changes s = k / k_start - 1, so every spring moves by a similar fra
 rules of Section 5.2.  The returned table has the caller's rest lengths back; the
 caller's table is never written to.
 
+    elastic_tune  a periodic network's relaxed K and nu made the material's (``elastic``:
+                  the kernel's D and a common k scale, by the relaxed elastic tensor)
+
 Three layers: ``terms`` (the pre-strain and the objective's terms, with the term
 protocol), ``descent`` (the engine) and ``methods`` (what users call); their public
-names are all here.
+names are all here.  ``elastic`` calibrates the response itself instead.
 """
 from ..measures import kl_score
 from .descent import CLAMP, METHODS, MIN_CHANGE, PROGRESS, TARGET, Options, clamp_box
+from .elastic import ElasticReport, elastic_tune
 from .methods import UPDATES, TuningReport, ikl_tune, kl_const, kl_tune, probe_nodes, variants
 from .terms import EPS, IDENTITY_6, VOIGT_WEIGHT, ForceBalance, Prestrain, ProbeStress, target_stress
 
 __all__ = ["CLAMP", "EPS", "IDENTITY_6", "METHODS", "MIN_CHANGE", "PROGRESS", "TARGET", "UPDATES", "VOIGT_WEIGHT",
-           "ForceBalance", "Options", "Prestrain", "ProbeStress", "TuningReport", "clamp_box", "ikl_tune", "kl_const",
+           "ElasticReport", "elastic_tune", "ForceBalance", "Options", "Prestrain", "ProbeStress", "TuningReport", "clamp_box", "ikl_tune", "kl_const",
            "kl_score", "kl_tune", "probe_nodes", "target_stress", "variants"]
