@@ -10,6 +10,7 @@ as CSV with ``--csv``.
 
 Run: OPENBLAS_NUM_THREADS=1 python benchmarks/network_delivers.py [--side 7] [--seeds 1 2 3]
      [--cutoffs 0.78 0.885 0.985] [--variants ...] [--elastic] [--csv rows.csv] [--plot fig.png]
+     [--markdown]; or --from-csv a.csv b.csv to tabulate and plot earlier rows
 """
 import argparse
 import csv
@@ -48,9 +49,17 @@ def table(network, material, variant):
 
 
 def measure(network, springs, D):
+    """The tensor by Krylov, else by sparse LU (an ill-conditioned tuned table); None if the
+    relaxation is singular (floppy nodes: a tuning drove springs towards 0)."""
     atoms = network.make_atoms(constrained=False)
     atoms.calc = MSMCalculator(springs, D=D)
-    return elastic_tensor(atoms)
+    for solver in ("krylov", "direct"):
+        try:
+            return elastic_tensor(atoms, solver=solver)
+        except ValueError as error:
+            reason = error
+    print(f"   no relaxed tensor ({reason})")
+    return None
 
 
 def rows(args):
@@ -64,6 +73,8 @@ def rows(args):
                     t0 = time.perf_counter()
                     springs, D = table(network, material, variant)
                     tensor = measure(network, springs, D)
+                    if tensor is None:
+                        continue
                     aff, rel = moduli(tensor.affine), moduli(tensor.relaxed)
                     yield dict(cutoff=cutoff, S=S, variant=variant, nu_set=nu, seed=seed, D=D,
                                K_aff=aff["K"] / material.K, nu_aff=aff["nu"], E_aff=aff["E"] / material.E,
@@ -87,6 +98,27 @@ def summary(all_rows):
               f"{spread(get['E_rel']):5.3f}           | {get['anisotropy'].mean():6.3f}")
 
 
+def markdown(all_rows):
+    """The relaxed K / K_set, nu and E / E_set as docs/delivers.md's table (seed means)."""
+    nus = sorted({r["nu_set"] for r in all_rows}, reverse=True)
+    print("| <S> | variant | nu set | " + " | ".join(f"{nu:g}" for nu in nus) + " |")
+    print("|---|---|---|" + "---|" * len(nus))
+    for cutoff in sorted({r["cutoff"] for r in all_rows}):
+        for variant in [v for v in VARIANTS + ("elastic-tune",) if any(r["variant"] == v for r in all_rows)]:
+            mine = [r for r in all_rows if r["cutoff"] == cutoff and r["variant"] == variant]
+            if not mine:
+                continue
+            for name, label in (("K_rel", "K / K_set"), ("nu_rel", "nu"), ("E_rel", "E / E_set")):
+                values = [np.mean([r[name] for r in mine if r["nu_set"] == nu] or [np.nan]) for nu in nus]
+                head = f"| {np.mean([r['S'] for r in mine]):.1f} | {variant} |" if name == "K_rel" else "| | |"
+                print(f"{head} {label} | " + " | ".join(f"{v:.3f}" for v in values) + " |")
+
+
+def read_csv(path):
+    with open(path, newline="") as handle:
+        return [{k: (v if k == "variant" else float(v)) for k, v in row.items()} for row in csv.DictReader(handle)]
+
+
 def plot(all_rows, path):
     import matplotlib
 
@@ -99,13 +131,13 @@ def plot(all_rows, path):
     for column, (name, label) in enumerate((("K", "K / K_set"), ("nu", "nu measured - nu set"), ("E", "E / E_set"))):
         for row, kind in enumerate(("aff", "rel")):
             ax = axes[row, column]
-            for variant in variants:
+            for color, variant in enumerate(variants):
                 for cutoff, style in zip(cutoffs, ("-", "--", ":")):
                     mine = [r for r in all_rows if r["variant"] == variant and r["cutoff"] == cutoff]
                     nus = sorted({r["nu_set"] for r in mine})
                     value = [np.mean([r[f"{name}_{kind}"] - (nu if name == "nu" else 0.0)
                                       for r in mine if r["nu_set"] == nu]) for nu in nus]
-                    ax.plot(nus, value, style, marker="o", ms=3,
+                    ax.plot(nus, value, style, marker="o", ms=3, color=f"C{color}",
                             label=f"{variant}, <S> {np.mean([r['S'] for r in mine]):.0f}")
             ax.set_title(f"{label} ({'affine' if kind == 'aff' else 'relaxed'})")
             ax.axhline(0.0 if name == "nu" else 1.0, color="k", lw=0.5)
@@ -124,14 +156,21 @@ def main():
     parser.add_argument("--elastic", action="store_true", help="add the elastic-tune variant")
     parser.add_argument("--csv", help="write every row here")
     parser.add_argument("--plot", help="draw K, nu and E, affine and relaxed, against nu set")
+    parser.add_argument("--from-csv", nargs="+", metavar="CSV", help="tabulate rows written by --csv; compute nothing")
+    parser.add_argument("--markdown", action="store_true", help="also print docs/delivers.md's relaxed table")
     args = parser.parse_args()
     if args.elastic:
         args.variants.append("elastic-tune")
-    print(f"machine: {machine()}; periodic box {args.side:g}^3, seeds {args.seeds}, cutoffs {args.cutoffs}")
-    t0 = time.perf_counter()
-    all_rows = list(rows(args))
+    if args.from_csv:
+        all_rows = [row for path in args.from_csv for row in read_csv(path)]
+    else:
+        print(f"machine: {machine()}; periodic box {args.side:g}^3, seeds {args.seeds}, cutoffs {args.cutoffs}")
+        t0 = time.perf_counter()
+        all_rows = list(rows(args))
+        print(f"{len(all_rows)} networks in {time.perf_counter() - t0:.0f} s")
     summary(all_rows)
-    print(f"{len(all_rows)} networks in {time.perf_counter() - t0:.0f} s")
+    if args.markdown:
+        markdown(all_rows)
     if args.csv:
         with open(args.csv, "w", newline="") as handle:
             writer = csv.DictWriter(handle, FIELDS)
