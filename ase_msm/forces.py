@@ -52,10 +52,7 @@ class SpringArrays:
     and the ``backend`` (a name in ``BACKENDS``) that evaluates them."""
 
     def __init__(self, springs, D, backend: str = "compiled"):
-        if backend not in BACKENDS:
-            raise ValueError(f"backend={backend!r}; choose one of {sorted(BACKENDS)}")
-        self.backend = backend
-        self.evaluate = importlib.import_module(BACKENDS[backend]).evaluate
+        self._use(backend)
         self.D = float(D)
         self.n_nodes = springs.n_nodes
         if self.n_nodes >= 2**31:
@@ -93,12 +90,15 @@ class SpringArrays:
         other.shift_p3 = _frozen(shift_p3, self.shift_p3.dtype)
         return other
 
+    def _use(self, backend):
+        if backend not in BACKENDS:
+            raise ValueError(f"backend={backend!r}; choose one of {sorted(BACKENDS)}")
+        self.backend, self.evaluate = backend, importlib.import_module(BACKENDS[backend]).evaluate
+
     def with_backend(self, backend: str):
         """The same arrays evaluated by another backend."""
         other = copy.copy(self)
-        if backend not in BACKENDS:
-            raise ValueError(f"backend={backend!r}; choose one of {sorted(BACKENDS)}")
-        other.backend, other.evaluate = backend, importlib.import_module(BACKENDS[backend]).evaluate
+        other._use(backend)
         return other
 
     def replace(self, stiffness=None, rest_length=None):
