@@ -60,7 +60,9 @@ def moduli(C_66) -> dict:
     K_R, G_R the same from the compliance S = C^-1 (G_R = 15 / (4 tr3 S - 4 off3 S + 3 tr_shear S));
     K, G the Hill means, E = 9KG / (3K + G), nu = (3K - 2G) / (2 (3K + G)); the Zener ratio
     2 <C44> / (<C11> - <C12>) over the three axes (1 when isotropic) and the universal
-    anisotropy index A^U = 5 G_V / G_R + K_V / K_R - 6 (0 when isotropic)."""
+    anisotropy index A^U = 5 G_V / G_R + K_V / K_R - 6 (0 when isotropic); ``min_eigenvalue``
+    of the symmetric part of C (Voigt, engineering strain): not positive means the body is
+    mechanically unstable (Born's criterion) and its moduli describe no stable solid."""
     C = np.asarray(C_66, dtype=np.float64)
     if C.shape != (6, 6) or not np.all(np.isfinite(C)):
         raise ValueError(f"a stiffness must be a finite 6 x 6 matrix, got shape {C.shape}")
@@ -80,7 +82,8 @@ def moduli(C_66) -> dict:
     K, G = (K_V + K_R) / 2, (G_V + G_R) / 2
     values = dict(K=K, G=G, E=9 * K * G / (3 * K + G), nu=(3 * K - 2 * G) / (2 * (3 * K + G)), K_voigt=K_V,
                   K_reuss=K_R, G_voigt=G_V, G_reuss=G_R, zener=2 * sC / (tC - oC),
-                  universal_anisotropy=5 * G_V / G_R + K_V / K_R - 6)
+                  universal_anisotropy=5 * G_V / G_R + K_V / K_R - 6,
+                  min_eigenvalue=np.linalg.eigvalsh(0.5 * (C + C.T))[0])  # <= 0: mechanically unstable (Born)
     return {name: float(value) for name, value in values.items()}
 
 
@@ -245,4 +248,8 @@ def format_report(result: ElasticTensor) -> str:
             lines.append(f"{name:8s} {m['K']:10.5g} {m['G']:10.5g} {m['E']:10.5g} {m['nu']:9.5f} {m['zener']:8.4f} "
                          f"{m['universal_anisotropy']:9.3g}")
     lines.append("reference stress (eV/Å^3): " + " ".join(f"{s:.4g}" for s in result.stress))
+    for name, C in (("relaxed", result.relaxed), ("affine", result.affine)):
+        if C is not None and moduli(C)["min_eigenvalue"] <= 0:
+            lines.append(f"UNSTABLE: the {name} stiffness is not positive definite (smallest eigenvalue "
+                         f"{moduli(C)['min_eigenvalue']:.4g} eV/Å^3): no stable solid has these moduli")
     return "\n".join(lines)

@@ -350,3 +350,16 @@ def test_library_lattice_has_the_analytic_tensor():
     atoms.calc = MSMCalculator(lattice.springs.replace(stiffness=np.where(lattice.springs.rest_length_p < 1.3, 2.0, 0.7)),
                                D=0.3)
     assert np.allclose(elastic_tensor(atoms).relaxed, lattice_tensor(1.2, 2.0, 0.7, 0.3), rtol=0, atol=1e-10)
+
+
+def test_an_unstable_stiffness_is_flagged():
+    """Born: a stiffness that is not positive definite (a tuned table can give a negative relaxed
+    K) says so in the moduli and the report."""
+    from ase_msm.elastic import ElasticTensor, format_report, moduli
+
+    stable = lattice_tensor(1.0, 2.0, 0.7, 0.0)
+    unstable = stable - 2.0 * np.abs(stable).max() * np.outer([1, 1, 1, 0, 0, 0], [1, 1, 1, 0, 0, 0]) / 3
+    assert moduli(stable)["min_eigenvalue"] > 0 and moduli(unstable)["min_eigenvalue"] < 0
+    assert moduli(unstable)["K"] < 0
+    report = format_report(ElasticTensor(affine=stable, relaxed=unstable, stress=np.zeros(6), volume=1.0, D=0.0))
+    assert "UNSTABLE: the relaxed stiffness" in report and "the affine" not in report.split("UNSTABLE")[1]
