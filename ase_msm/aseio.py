@@ -19,6 +19,9 @@ from .network import Network
 from .springs import SpringTable
 
 
+SHEAR_TOLERANCE = 1e-6  # off-diagonal cell entries up to this fraction of the box are round-off
+
+
 def read_msm_network(filename: str, index=None) -> Atoms:
     """The network file ``filename`` as Atoms with an MSMCalculator (one image: ``index`` is ignored)."""
     network = Network.load(filename)
@@ -43,12 +46,14 @@ def write_msm_network(filename: str, atoms: Atoms) -> None:
                          "Network.atoms and Network.make_atoms set it)")
     springs = atoms.calc.springs
     if springs.periodic:
-        if not atoms.cell.orthorhombic:
-            raise ValueError(f"a periodic network file holds an orthorhombic box; the cell "
-                             f"{atoms.cell.cellpar().round(6).tolist()} (lengths, angles) is sheared")
+        cell = atoms.cell.array
+        shear = float(np.abs(cell - np.diag(np.diag(cell))).max())
+        if shear > SHEAR_TOLERANCE * float(np.abs(np.diag(cell)).max()):  # FrechetCellFilter leaves ~1e-8
+            raise ValueError(f"a periodic network file holds an orthorhombic box; the cell has off-diagonal entries "
+                             f"up to {shear:.3g} Å (cell {cell.round(6).tolist()})")
         # the shifts of the atoms' positions (after atoms.wrap(), say), as the calculator uses them
         springs = SpringTable(springs.pairs_p2, springs.stiffness_p, springs.rest_length_p, springs.n_nodes,
                               nearest_shifts(atoms.positions, springs.pairs_p2, atoms.cell.array), periodic=True)
     inner = atoms.get_array("inner").astype(bool) if "inner" in atoms.arrays else None
-    network = Network(atoms.positions, springs, atoms.cell.lengths(), atoms.info["msm_cutoff"], inner)
+    network = Network(atoms.positions, springs, np.diag(atoms.cell.array), atoms.info["msm_cutoff"], inner)
     network.save(filename, overwrite=True, D=atoms.calc.D)

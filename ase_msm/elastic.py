@@ -203,7 +203,8 @@ def elastic_tensor(atoms, relaxed: bool = True, fmax: float | None = None, solve
         f_max = float(np.sqrt((last.forces**2).sum(axis=1).max())) if arrays.n_nodes else 0.0
         if not f_max <= fmax:
             raise ValueError(f"the largest force is {f_max:.3g} eV/Å > fmax={fmax:.3g}: the relaxed tensor needs the "
-                             "reference in equilibrium; relax it first (MSMNewton) or pass relaxed=False")
+                             "reference in equilibrium; relax it first (MSMNewton) or ask for the affine tensor alone "
+                             "(relaxed=False; ase-msm elastic --affine)")
         u_jn3 = _relax(lin, df_jn3, solver, rtol)
         relaxed_66 = affine.copy()
         for J in range(6):

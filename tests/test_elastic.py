@@ -299,7 +299,7 @@ def periodic_file(tmp_path_factory):
 
 
 def test_scene_output_elastic_on_a_periodic_network(periodic_file):
-    from ase_msm.scenes import run_scene, scene_from_dict
+    from ase_msm.scenes import SceneError, run_scene, scene_from_dict
 
     path, net, springs = periodic_file
     scene = scene_from_dict(dict(outputs=["elastic"], network=dict(kind="file", path=path),
@@ -317,6 +317,12 @@ def test_scene_output_elastic_on_a_periodic_network(periodic_file):
     built = run_scene(scene_from_dict(dict(outputs=["elastic"], material=dict(K=50.0, nu=0.3),
                                            network=dict(box=[2.8, 2.8, 2.8], seed=2, pbc=True))))
     assert built["metrics"]["elastic"]["K"] == metrics["K"]  # network.pbc = true builds the same periodic network
+    with pytest.raises(SceneError, match="is a periodic network: outputs \\['bulk_stress'\\] load the body"):
+        run_scene(scene_from_dict(dict(outputs=["bulk_stress"], network=dict(kind="file", path=path))))
+    with pytest.raises(SceneError, match="network.pbc = true: applies to random and lattice networks"):
+        scene_from_dict(dict(outputs=["elastic"], network=dict(kind="file", path=path, pbc=True)))
+    with pytest.raises(SceneError, match=r"\[network\] random: cutoff=3.0 must be below half the periodic box"):
+        run_scene(scene_from_dict(dict(outputs=["elastic"], network=dict(box=[5.0, 5.0, 5.0], cutoff=3.0, pbc=True))))
 
 
 def wrapped_tensors(periodic_file, evaluate_between):

@@ -357,8 +357,13 @@ def test_periodic_network_file_round_trips(periodic_net, tmp_path):
     sheared = atoms.copy()
     sheared.calc = atoms.calc
     sheared.set_cell(atoms.cell.array + [[0, 0.1, 0], [0, 0, 0], [0, 0, 0]])
-    with pytest.raises(ValueError, match="orthorhombic"):
+    with pytest.raises(ValueError, match="orthorhombic box; the cell has off-diagonal entries up to 0.1 Å"):
         ase.io.write(tmp_path / "sheared.npz", sheared, format="msm-network")
+    sheared.set_cell(atoms.cell.array + [[0, 3e-8, 0], [0, 0, -2e-8], [0, 0, 0]])  # what FrechetCellFilter leaves
+    ase.io.write(tmp_path / "nearly.npz", sheared, format="msm-network")
+    nearly = Network.load(tmp_path / "nearly.npz")
+    assert np.array_equal(nearly.box, np.diag(atoms.cell.array)) and np.array_equal(nearly.springs.shift_p3,
+                                                                                     wrapped.springs.shift_p3)
 
 
 def test_periodic_ase_db_row_round_trips(periodic_net, tmp_path):

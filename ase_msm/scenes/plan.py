@@ -122,9 +122,11 @@ def describe(scene):
     """The --plan text: what would run, and roughly how long it takes here."""
     nodes, springs = size(scene)
     rows = estimate(scene)
+    mechanics = (f"; load {scene.load.kind} {scene.load.strain}; solver {scene.solver.name} to fmax "
+                 f"{scene.solver.fmax:g}" if "relax" in effects(scene) else "; no load, no relaxation")
     lines = [f"scene {scene.name!r}: outputs {', '.join(scene.outputs)}",
-             f"network ~{nodes} nodes, ~{springs} springs; variant {scene.stiffness.variant}; "
-             f"load {scene.load.kind} {scene.load.strain}; solver {scene.solver.name} to fmax {scene.solver.fmax:g}"]
+             f"network ~{nodes} nodes, ~{springs} springs{' (periodic)' if scene.network.pbc else ''}; "
+             f"variant {scene.stiffness.variant}{mechanics}"]
     lines += [f"  {name:<22} ~{seconds:8.3f} s" for name, seconds in rows]
     lines.append(f"  {'total':<22} ~{sum(s for _, s in rows):8.3f} s  (estimate from the paper cube on this "
                  "machine, scaled by the spring count and, for the relaxation, by nu, D and the strain)")

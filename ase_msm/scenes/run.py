@@ -72,11 +72,16 @@ class Runner:
 
 
 def build_network(spec):
-    if spec.kind == "lattice":
-        return cubic_lattice_network(spec.shape, spec.spacing, pbc=spec.pbc)
-    if spec.kind == "file":
-        return Network.load(spec.path)
-    return random_network(spec.box, spec.min_dist, spec.cutoff, spec.seed, spec.max_rejections, pbc=spec.pbc)
+    """The scene's network; a ValueError of the builders (a box too small for the cutoff, say)
+    becomes a SceneError naming the [network] section."""
+    try:
+        if spec.kind == "lattice":
+            return cubic_lattice_network(spec.shape, spec.spacing, pbc=spec.pbc)
+        if spec.kind == "file":
+            return Network.load(spec.path)
+        return random_network(spec.box, spec.min_dist, spec.cutoff, spec.seed, spec.max_rejections, pbc=spec.pbc)
+    except ValueError as error:
+        raise SceneError(f"[network] {spec.kind}: {error}") from error
 
 
 def build_table(network, material, stiffness):
@@ -129,6 +134,10 @@ def run_scene(scene, logfile=None, cache=None, overwrite=False):
     keys = cache_keys(scene)
     network = run.effect("network", lambda: build_network(scene.network), key=keys["network"], count="network")
     report["network"] = dict(nodes=len(network), springs=len(network.springs), S=network.springs_per_inner_node)
+    loaded = [o for o in scene.outputs if o not in UNLOADED_OUTPUTS]
+    if network.periodic and loaded:  # a periodic file: the spec could not know
+        raise SceneError(f"network.path = {scene.network.path!r} is a periodic network: outputs {loaded} load the body "
+                         f"at its borders, and it has none (it takes {', '.join(UNLOADED_OUTPUTS)})")
     springs = run.effect("stiffness", lambda: build_table(network, material, scene.stiffness), key=keys["stiffness"])
     if scene.stiffness.variant in ("kL-tune", "ikL-tune"):
         name = f"tuning {scene.stiffness.variant}"

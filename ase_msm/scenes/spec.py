@@ -208,6 +208,8 @@ def _check_scene(scene, source):
     if "elastic" in scene.outputs and scene.network.kind != "file" and not scene.network.pbc:
         _fail(source, "network.pbc", scene.network.pbc, "output elastic needs a periodic network: network.pbc = "
               "true, or network.kind = 'file' with a periodic network file (random_network(..., pbc=True).save)")
+    if scene.network.pbc and scene.network.kind == "file":
+        _fail(source, "network.pbc", True, "applies to random and lattice networks; a file is periodic or not as saved")
     loaded = [o for o in scene.outputs if o not in UNLOADED_OUTPUTS]
     if scene.network.pbc and loaded:
         _fail(source, "network.pbc", True, f"outputs {loaded} load the body at its borders; a periodic network has "
