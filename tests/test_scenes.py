@@ -329,3 +329,12 @@ def test_poisson_reports_the_nu_the_scene_set():
                              load=dict(kind="uniaxial", strain=-0.01, borders="fixed_x")))
     poisson = report["metrics"]["poisson"]
     assert poisson["nu_set"] == 0.4 and poisson["error"] == poisson["nu"] - 0.4
+
+
+def test_sets_are_validated_together_in_any_order():
+    path = EXAMPLES[[os.path.basename(p) for p in EXAMPLES].index("cube.toml")]
+    for sets in (['outputs=["young"]', "load.kind=uniaxial"], ["load.kind=uniaxial", 'outputs=["young"]']):
+        raw, scene = load_scene(path, sets=sets)
+        assert scene.outputs == ["young"] and scene.load.kind == "uniaxial"
+    with pytest.raises(SceneError, match="need load.kind = 'uniaxial'"):
+        load_scene(path, sets=['outputs=["young"]'])

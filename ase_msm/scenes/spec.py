@@ -245,7 +245,12 @@ def parse_value(text):
 
 def override(raw, key, value, source="<scene>", label=None):
     """A validated Scene from ``raw`` with the dotted ``key`` set to ``value`` (raw is not changed)."""
-    raw = json.loads(json.dumps(raw))
+    raw = _assign(json.loads(json.dumps(raw)), key, value, source, label)
+    return raw, scene_from_dict(raw, source)
+
+
+def _assign(raw, key, value, source, label=None):
+    """``raw`` with the dotted ``key`` set to ``value`` (in place), the path checked, the value not."""
     parts = key.split(".")
     node = raw
     for part in parts[:-1]:
@@ -255,11 +260,12 @@ def override(raw, key, value, source="<scene>", label=None):
         if not isinstance(node, dict):
             _fail(source, label or key, value, f"{part!r} is not a table")
     node[parts[-1]] = value
-    return raw, scene_from_dict(raw, source)
+    return raw
 
 
 def load_scene(path, sets=(), outputs=None):
-    """Read a scene file; apply ``sets`` ("dotted.key=value" strings) and an ``outputs`` list."""
+    """Read a scene file; apply ``sets`` ("dotted.key=value" strings) and an ``outputs`` list, then
+    validate once (so the order of the sets does not matter)."""
     path = str(path)
     try:
         with open(path, "rb") as handle:
@@ -274,7 +280,7 @@ def load_scene(path, sets=(), outputs=None):
         key, sep, text = item.partition("=")
         if not sep or not key.strip():
             raise SceneError(f"{path}: --set {item!r}: expected dotted.key=value")
-        raw, _ = override(raw, key.strip(), parse_value(text.strip()), f"{path} (--set {item})")
+        raw = _assign(raw, key.strip(), parse_value(text.strip()), f"{path} (--set {item})")
     return raw, scene_from_dict(raw, path)
 
 
