@@ -237,7 +237,7 @@ def strain_differences(atoms, relax: bool, h: float = 1e-5, fmax: float = 1e-11)
 
 def format_report(result: ElasticTensor) -> str:
     """The tensors (relaxed first, when computed) and their moduli as text."""
-    lines = []
+    lines, unstable = [], []
     for name, C in (("relaxed", result.relaxed), ("affine", result.affine)):
         if C is not None:
             lines.append(f"{name} d sigma / d e (eV/Å^3; Voigt xx yy zz yz xz xy, engineering shear strain):")
@@ -246,11 +246,12 @@ def format_report(result: ElasticTensor) -> str:
     for name, C in (("relaxed", result.relaxed), ("affine", result.affine)):
         if C is not None:
             m = moduli(C)
+            if m["min_eigenvalue"] <= 0:
+                unstable.append((name, m["min_eigenvalue"]))
             lines.append(f"{name:8s} {m['K']:10.5g} {m['G']:10.5g} {m['E']:10.5g} {m['nu']:9.5f} {m['zener']:8.4f} "
                          f"{m['universal_anisotropy']:9.3g}")
     lines.append("reference stress (eV/Å^3): " + " ".join(f"{s:.4g}" for s in result.stress))
-    for name, C in (("relaxed", result.relaxed), ("affine", result.affine)):
-        if C is not None and moduli(C)["min_eigenvalue"] <= 0:
-            lines.append(f"UNSTABLE: the {name} stiffness is not positive definite (smallest eigenvalue "
-                         f"{moduli(C)['min_eigenvalue']:.4g} eV/Å^3): no stable solid has these moduli")
+    for name, smallest in unstable:
+        lines.append(f"UNSTABLE: the {name} stiffness is not positive definite (smallest eigenvalue "
+                     f"{smallest:.4g} eV/Å^3): no stable solid has these moduli")
     return "\n".join(lines)

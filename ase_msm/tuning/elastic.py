@@ -58,8 +58,8 @@ def relaxed_moduli(network, springs, D):
 
     atoms = network.make_atoms(constrained=False)
     atoms.calc = MSMCalculator(springs, D=D)
-    tensor = elastic_tensor(atoms)
-    return tensor.K, tensor.G
+    values = elastic_tensor(atoms).moduli  # computed once (each attribute access would redo it)
+    return values["K"], values["G"]
 
 
 def elastic_tune(network, springs, material, *, xtol: float = 1e-5, moduli=relaxed_moduli):
@@ -93,9 +93,10 @@ def elastic_tune(network, springs, material, *, xtol: float = 1e-5, moduli=relax
         b = float(np.clip(a + step, lo, hi))
         fb = miss(b)
     D = brentq(miss, min(a, b), max(a, b), xtol=xtol)
-    K, G, nu = history[D] if D in history else (*moduli(network, springs, D), None)
+    if D not in history:
+        miss(D)
+    K, G, nu = history[D]
     scale = material.K / K
-    nu = poisson_ratio(K, G) if nu is None else nu
     report = ElasticReport(D=float(D), scale=float(scale), K=float(K * scale), G=float(G * scale), nu=float(nu),
                            history=[(d, v[2]) for d, v in history.items()], seconds=time.perf_counter() - t0)
     return springs.replace(stiffness=springs.stiffness_p * scale), report
