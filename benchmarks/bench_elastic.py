@@ -1,4 +1,4 @@
-"""The elastic tensor of periodic random networks: ase_msm.elastic against matscipy and finite strains.
+"""The elastic tensor of periodic random networks: ase_msm.analysis.elastic against matscipy and finite strains.
 
 Run: OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 python benchmarks/bench_elastic.py [--quick]
 
@@ -17,13 +17,13 @@ import time
 import numpy as np
 from ase import Atoms
 from ase.optimize import FIRE
+from bench_kernel import machine
 from scipy.spatial import cKDTree
 
 from ase_msm import Material, MSMCalculator
-from ase_msm.elastic import elastic_tensor, moduli, strain_differences
-from ase_msm.network import random_points
-from ase_msm.springs import SpringTable
-from bench_kernel import machine
+from ase_msm.analysis.elastic import elastic_tensor, moduli, strain_differences
+from ase_msm.model.network import random_points
+from ase_msm.model.springs import SpringTable
 
 
 def periodic_network(side, seed, min_dist=0.46, cutoff=0.885):

@@ -5,12 +5,12 @@ Run: python benchmarks/bench_hardy.py   (best of N; the machine's other load mak
 import time
 
 import numpy as np
+from bench_kernel import best_ms, machine
 
 from ase_msm import Material, MSMCalculator, random_network
-from ase_msm.forces import spring_virials
-from ase_msm.hardy import node_probes
+from ase_msm.analysis.hardy import node_probes
+from ase_msm.kernel.forces import spring_virials
 from ase_msm.scenes import expand
-from bench_kernel import best_ms, machine
 
 
 def best_s(function, repeat=5):

@@ -7,7 +7,7 @@ import platform
 import time
 
 from ase_msm import Material, random_network
-from ase_msm.forces import SpringArrays, compiled_kernel, reference_kernel
+from ase_msm.kernel.forces import SpringArrays, compiled_kernel, reference_kernel
 
 
 def best_ms(function, repeat=7, budget=0.3):

@@ -19,13 +19,12 @@ from ase import units  # noqa: E402
 from ase.md.verlet import VelocityVerlet  # noqa: E402
 from ase.optimize import BFGS, FIRE, LBFGS  # noqa: E402
 from ase.optimize.ode import ODE12r  # noqa: E402
+from bench_kernel import machine  # noqa: E402
 from scipy.sparse.linalg import eigs  # noqa: E402
 
 from ase_msm import Material, MSMCalculator, random_network  # noqa: E402
 from ase_msm.scenes import expand  # noqa: E402
-from ase_msm.solve import MSMNewton, curvature_scale  # noqa: E402
-
-from bench_kernel import machine  # noqa: E402
+from ase_msm.static.newton import MSMNewton, curvature_scale  # noqa: E402
 
 
 def scene(network, nu):

@@ -27,10 +27,10 @@ import numpy as np  # noqa: E402
 from matscipy.neighbours import neighbour_list  # noqa: E402
 
 from ase_msm import Material, MSMCalculator, random_network  # noqa: E402
-from ase_msm.forces import KernelPass  # noqa: E402
-from ase_msm.geometry import _scaled, follow_images  # noqa: E402
-from ase_msm.pairs import pairs_within, periodic_pairs_within  # noqa: E402
-from ase_msm.rsa import PAPER_ATTEMPTS, random_points  # noqa: E402
+from ase_msm.kernel.forces import KernelPass  # noqa: E402
+from ase_msm.model.geometry import _scaled, follow_images  # noqa: E402
+from ase_msm.model.pairs import pairs_within, periodic_pairs_within  # noqa: E402
+from ase_msm.model.rsa import PAPER_ATTEMPTS, random_points  # noqa: E402
 
 CUTOFF = 0.885
 

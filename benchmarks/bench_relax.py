@@ -20,13 +20,12 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 from ase.optimize import FIRE, LBFGS  # noqa: E402
 from ase.optimize.ode import ODE12r  # noqa: E402
+from bench_kernel import machine  # noqa: E402
+from lammps_setup import open_lammps  # noqa: E402
 
 from ase_msm import Material, MSMCalculator, random_network  # noqa: E402
 from ase_msm.scenes import expand  # noqa: E402
-from ase_msm.solve import MSMNewton, curvature_scale  # noqa: E402
-
-from bench_kernel import machine  # noqa: E402
-from lammps_setup import open_lammps  # noqa: E402
+from ase_msm.static.newton import MSMNewton, curvature_scale  # noqa: E402
 
 STRAIN = 0.01
 

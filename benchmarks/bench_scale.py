@@ -52,10 +52,10 @@ def run_one(box, preconditioner, fmax_rel, warm=True):
     if warm:
         run_one(4.0, preconditioner, fmax_rel, warm=False)
     from ase_msm import Material, MSMCalculator
-    from ase_msm.network import Network, random_points, spatial_order, springs_within
-    from ase_msm.rsa import PAPER_ATTEMPTS
+    from ase_msm.model.network import Network, random_points, spatial_order, springs_within
+    from ase_msm.model.rsa import PAPER_ATTEMPTS
     from ase_msm.scenes import expand
-    from ase_msm.solve import MSMNewton
+    from ase_msm.static.newton import MSMNewton
 
     out, times, cpu_times, peaks = {}, {}, {}, {}
     min_dist, cutoff = 0.46, 0.885
@@ -105,8 +105,8 @@ def run_one(box, preconditioner, fmax_rel, warm=True):
 def hardy_one(box):
     """Hardy probes at every node of one box: build seconds, bonds, peak bytes above the network."""
     from ase_msm import random_network
-    from ase_msm.hardy import node_probes
-    from ase_msm.rsa import PAPER_ATTEMPTS
+    from ase_msm.analysis.hardy import node_probes
+    from ase_msm.model.rsa import PAPER_ATTEMPTS
 
     net = random_network(box=(box,) * 3, seed=1, attempts=PAPER_ATTEMPTS)
     node_probes(random_network(box=(3.0,) * 3, seed=1))  # compile outside the timing

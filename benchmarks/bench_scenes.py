@@ -12,15 +12,15 @@ Run: OPENBLAS_NUM_THREADS=1 python benchmarks/bench_scenes.py
 import os
 
 import numpy as np
-
-from ase_msm import Material, MSMCalculator, random_network
-from ase_msm.forces import spring_virials
-from ase_msm.hardy import HardyProbes, default_radius
-from ase_msm.loads import expand
-from ase_msm.scenes import line_points, run_scene
-from ase_msm.scenes.paper import cube
 from bench_hardy import best_s
 from bench_kernel import machine
+
+from ase_msm import Material, MSMCalculator, random_network
+from ase_msm.analysis.hardy import HardyProbes, default_radius
+from ase_msm.analysis.loads import expand
+from ase_msm.kernel.forces import spring_virials
+from ase_msm.scenes import line_points, run_scene
+from ase_msm.scenes.paper import cube
 
 REPEAT = 7
 SCENES = {"full": ("kl_score", "bulk_stress", "hardy_line", "strain_line"),

@@ -6,11 +6,12 @@ Run: python benchmarks/bench_springview.py   (best of 3; writes into a temporary
 import os
 import tempfile
 
+from bench_kernel import best_ms, machine
+
 from ase_msm import Material, random_network
 from ase_msm import springexport as se
 from ase_msm import springview as sv
 from ase_msm.scenes import uniaxial_atoms
-from bench_kernel import best_ms, machine
 
 
 def main():

@@ -24,9 +24,9 @@ import json, time
 t = time.perf_counter()
 import ase_msm
 from ase_msm import Material, MSMCalculator, random_network
-from ase_msm import kernel
+from ase_msm.kernel import compiled as kernel
 from ase_msm.scenes import expand
-from ase_msm.solve import MSMNewton
+from ase_msm.static.newton import MSMNewton
 out = {"import": time.perf_counter() - t}
 t = time.perf_counter()
 net = random_network(seed=1)

@@ -12,13 +12,12 @@ import time
 import warnings
 
 from ase.optimize import FIRE
+from bench_kernel import machine
 from threadpoolctl import threadpool_info, threadpool_limits
 
 from ase_msm import Material, MSMCalculator, random_network
 from ase_msm.scenes import expand
-from ase_msm.solve import MSMNewton
-
-from bench_kernel import machine
+from ase_msm.static.newton import MSMNewton
 
 
 def relax(network, springs, material, optimizer, fmax):

@@ -16,10 +16,9 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from ase.optimize import FIRE  # noqa: E402
+from bench_kernel import machine  # noqa: E402
 
 from ase_msm import Material, MSMCalculator, random_network  # noqa: E402
-
-from bench_kernel import machine  # noqa: E402
 
 
 def snippet_atoms(full):

@@ -14,7 +14,7 @@ from ase.optimize import FIRE
 from bench_kernel import machine
 
 from ase_msm import Material, MSMCalculator, random_network, tuning
-from ase_msm.hardy import HardyProbes, bond_matrix, default_radius
+from ase_msm.analysis.hardy import HardyProbes, bond_matrix, default_radius
 from ase_msm.scenes import expand, uniform_expansion_theory
 
 MATERIAL = Material(K=100.0, nu=0.25)

@@ -1,6 +1,6 @@
 """Does a calibration on a periodic network carry over to the finite block of Section 6?
 
-For each nu and seed: elastic-tune (``ase_msm.tuning.elastic``) a periodic 7^3 network (kL const
+For each nu and seed: elastic-tune (``ase_msm.tuning.calibrate``) a periodic 7^3 network (kL const
 start) to the material's relaxed K and nu, giving a kernel D and a common k scale; then the
 Section 6 block (35 x 7.5 x 7.5, kL const, 1 % compression along x, x-borders frozen, MSMNewton)
 of the same seed, once as the paper builds it (the material's D, Eq. 15 stiffness) and once
@@ -16,17 +16,18 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-
-from ase_msm import Material, random_network  # noqa: E402
-from ase_msm import measures  # noqa: E402
-from ase_msm.loads import uniaxial_atoms  # noqa: E402
-from ase_msm.scenes.paper import BLOCK  # noqa: E402
-from ase_msm.solve import MSMNewton  # noqa: E402
-from ase_msm.tuning import kl_const  # noqa: E402
-from ase_msm.tuning import elastic_tune  # noqa: E402
-
 from bench_kernel import machine  # noqa: E402
 from network_delivers import NUS  # noqa: E402
+
+from ase_msm import Material, random_network  # noqa: E402
+from ase_msm.analysis import measures  # noqa: E402
+from ase_msm.analysis.loads import uniaxial_atoms  # noqa: E402
+from ase_msm.scenes.paper import BLOCK  # noqa: E402
+from ase_msm.static.newton import MSMNewton  # noqa: E402
+from ase_msm.tuning import (
+    elastic_tune,  # noqa: E402
+    kl_const,  # noqa: E402
+)
 
 STRAIN = -0.01
 

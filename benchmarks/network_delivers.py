@@ -3,7 +3,7 @@
 Periodic random networks (box ``--side`` cubed, min_dist 0.46, cutoffs giving <S> about 12,
 17 and 24), Material(K=100, nu) for nu in NUS, stiffness by each variant (k const, kL const,
 kL-tune, ikL-tune; elastic-tune with ``--elastic``), seeds SEEDS.  For each: the affine and
-the relaxed elastic tensor (``ase_msm.elastic``), their isotropic K, G, E and nu, as
+the relaxed elastic tensor (``ase_msm.analysis.elastic``), their isotropic K, G, E and nu, as
 K / K_set, nu_measured - nu_set and E / E_set.  Prints one table row per (cutoff, variant,
 nu): means over the seeds and the seed spread (std) of the relaxed values; writes all rows
 as CSV with ``--csv``.
@@ -20,12 +20,11 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+from bench_kernel import machine  # noqa: E402
 
 from ase_msm import Material, MSMCalculator, random_network  # noqa: E402
-from ase_msm.elastic import elastic_tensor, moduli  # noqa: E402
+from ase_msm.analysis.elastic import elastic_tensor, moduli  # noqa: E402
 from ase_msm.tuning import elastic_tune, ikl_tune, kl_const, kl_tune  # noqa: E402
-
-from bench_kernel import machine  # noqa: E402
 
 NUS = (0.45, 0.4, 0.25, 0.0, -0.5, -0.9)
 VARIANTS = ("k const", "kL const", "kL-tune", "ikL-tune")

@@ -7,8 +7,9 @@ Run: python benchmarks/pareto_report.py SAMPLES.jsonl [SAMPLES2.jsonl ...]
 """
 import sys
 
-from ase_msm.network import random_network
-from ase_msm.scenes.pareto import cheapest, format_table, rows_from_samples
+from ase_msm.cli.tables import format_table
+from ase_msm.model.network import random_network
+from ase_msm.scenes.pareto import cheapest, rows_from_samples
 
 GOALS = [("Dt_s22_rel", 0.05, "5 % in Delta_t sigma_22 (Delta_t / sigma_theory)"),
          ("Dt_s22_rel", 0.03, "3 % in Delta_t sigma_22"),

@@ -6,7 +6,7 @@ by 1 %, non-inner nodes held.  LAMMPS (the `lammps` wheel, serial): bond_style h
 one bond type per spring, atoms in the network's order (see lammps_setup.py).
 
 Force rows, interleaved in one process, best of ``--repeat`` batches of ~0.2 s each:
-  kernel D=0 / D=0.3   ase_msm.forces.KernelPass (forces, energy, virial in one call), as the
+  kernel D=0 / D=0.3   ase_msm.kernel.forces.KernelPass (forces, energy, virial in one call), as the
                        calculator runs it for forces (springs=False); "with S_p, L_p" also
                        writes the spring tensions and lengths (the pass spring_tensions() runs)
   get_forces           atoms.get_forces() after moving one node (ASE's change detection,
@@ -31,14 +31,13 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # every method single-thread
 
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
-
-from ase_msm import Material, MSMCalculator, random_network  # noqa: E402
-from ase_msm.forces import KernelPass, SpringArrays  # noqa: E402
-from ase_msm.scenes import expand  # noqa: E402
-from ase_msm.solve import MSMNewton  # noqa: E402
-
 from bench_kernel import machine  # noqa: E402
 from lammps_setup import open_lammps  # noqa: E402
+
+from ase_msm import Material, MSMCalculator, random_network  # noqa: E402
+from ase_msm.kernel.forces import KernelPass, SpringArrays  # noqa: E402
+from ase_msm.scenes import expand  # noqa: E402
+from ase_msm.static.newton import MSMNewton  # noqa: E402
 
 BATCH = 0.2  # seconds per timed batch
 

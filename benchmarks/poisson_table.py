@@ -9,10 +9,10 @@ Run: OPENBLAS_NUM_THREADS=1 python benchmarks/poisson_table.py [variant]
 import sys
 
 import numpy as np
+from bench_kernel import machine
 
 from ase_msm.scenes import run_sweep, scene_from_dict
 from ase_msm.scenes.paper import block
-from bench_kernel import machine
 
 NUS = (0.45, 0.4, 0.25, 0.0, -0.5, -0.9)
 SEEDS = (1, 2, 3)

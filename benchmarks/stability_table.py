@@ -12,7 +12,7 @@ again after FIRE to 1e-3 max|f0| and says so.  Tables:
            branch (the approach to the limit), eps_yy = lateral strain of the middle slab.
   <S>      Section 4's expansion, nu = 0.25 and 0.4, cutoffs from 0.885 down to 0.6.
   strain   Figure 3's set-up from -30 % to +30 %, with the shortest spring and the
-           inverted springs (ase_msm.guards) of the result.
+           inverted springs (ase_msm.static.guards) of the result.
   scale    K from 1e-6 to 1e6 and every length times 1e-3..1e3: the relaxed bulk stress
            over 3 K eps, which should not depend on either.
   shift    the cube translated by up to 1e8 Angstrom: stress error of the scaled and the
@@ -25,13 +25,12 @@ import time
 import numpy as np
 from ase.constraints import FixAtoms
 from ase.optimize import FIRE
+from bench_kernel import machine
 
 from ase_msm import Material, MSMCalculator, Network, random_network
-from ase_msm.guards import condition_estimate, inverted_springs, local_deformation
 from ase_msm.scenes import expand, uniaxial_atoms, uniform_expansion_theory
-from ase_msm.solve import ConvergenceError, MSMNewton
-
-from bench_kernel import machine
+from ase_msm.static.guards import condition_estimate, inverted_springs, local_deformation
+from ase_msm.static.newton import ConvergenceError, MSMNewton
 
 RTOL = 1e-9
 

@@ -16,7 +16,7 @@ import scipy.sparse as sp
 from scipy.optimize import linprog
 
 from ase_msm import Material, random_network, tuning
-from ase_msm.measures import balance_score
+from ase_msm.analysis.measures import balance_score
 from ase_msm.tuning import descent
 
 

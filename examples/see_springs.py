@@ -40,7 +40,7 @@ from ase_msm import Material, hardy_stresses, random_network  # noqa: E402
 from ase_msm import springexport as se  # noqa: E402
 from ase_msm import springview as sv  # noqa: E402
 from ase_msm.scenes import uniaxial_atoms  # noqa: E402
-from ase_msm.solve import MSMNewton  # noqa: E402
+from ase_msm.static.newton import MSMNewton  # noqa: E402
 
 out = args.out
 os.makedirs(out, exist_ok=True)

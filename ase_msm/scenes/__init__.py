@@ -5,8 +5,8 @@ computes only what its outputs need.  ``load_scene`` reads a TOML file, ``run_sc
 The loads and measures live below (``loads``, ``measures``); they are re-exported here for
 the code that imported them from the former ``scenes`` module.
 """
-from ..loads import expand, uniaxial_atoms
-from ..measures import deviation, uniform_expansion_theory
+from ..analysis.loads import expand, uniaxial_atoms
+from ..analysis.measures import deviation, uniform_expansion_theory
 from .run import COUNTS, line_points, run_scene
 from .spec import OUTPUTS, VARIANTS, Scene, SceneError, load_scene, scene_from_dict
 from .sweep import run_sweep

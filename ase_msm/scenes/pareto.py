@@ -16,8 +16,8 @@ import time
 
 import numpy as np
 
-from ..solve import ConvergenceError
-from ..threads import one_blas_thread
+from ..base.threads import one_blas_thread
+from ..static.newton import ConvergenceError
 from .run import run_scene
 from .spec import VARIANTS, scene_from_dict
 
@@ -72,7 +72,7 @@ def _value(report, where):
     return where(report) if callable(where) else report["metrics"][where[0]][where[1]]
 
 
-@one_blas_thread  # BLAS pinned to one thread around the numba work (ase_msm.threads)
+@one_blas_thread  # BLAS pinned to one thread around the numba work (ase_msm.base.threads)
 def pareto_rows(quick=False, logfile=None, grid=None, samples_file=None, on_report=None):
     """The grid's rows (``grid`` overrides keys of FULL / QUICK / BOXES): knobs, then
     ``<measure>``/``<measure>_sd`` and ``t_<kind>_<stage>`` (mean and spread over seeds),
@@ -164,32 +164,6 @@ def mark_fronts(rows):
                 row["front"].append(name)
 
 
-COLUMNS = [("variant", "{:>9}"), ("cutoff", "{:6.3f}"), ("radius", "{:4.1f}"), ("solver", "{:>6}"),
-           ("fmax", "{:6.0e}"), ("nu", "{:5.2f}"), ("Dt_e22", "{:9.2e}"), ("Dr_s22", "{:8.4f}"),
-           ("Dt_s22", "{:7.4f}"), ("Dt_s22_rel", "{:7.4f}"), ("bulk_ratio", "{:7.4f}"), ("fmax_cube", "{:8.1e}"), ("E_ratio", "{:7.4f}"),
-           ("nu_err", "{:7.4f}"), ("fmax_block", "{:8.1e}"), ("t_cube", "{:6.2f}"), ("t_block", "{:7.2f}"),
-           ("t_total", "{:7.2f}")]
-
-
-def format_table(rows, markdown=False):
-    """The rows as a text (or markdown) table; '*' marks a row on at least one Pareto front,
-    the last column names those fronts.  Values are means over the seeds."""
-    head = [name for name, _ in COLUMNS] + ["front"]
-    lines = []
-    if markdown:
-        lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    else:
-        lines.append("  ".join(f"{h:>9}" for h in head))
-    for row in rows:
-        cells = [fmt.format(row[name]).strip() if markdown else fmt.format(row[name]) for name, fmt in COLUMNS]
-        front = ",".join(row["front"])
-        if markdown:
-            lines.append("| " + " | ".join(cells + [front]) + " |")
-        else:
-            lines.append(("*" if front else " ") + " ".join(cells) + "  " + front)
-    return "\n".join(lines)
-
-
 def cheapest(rows, measure, bound, **knobs):
     """The fastest row with ``measure`` <= ``bound`` among rows matching ``knobs`` (None if none)."""
     kind = next(k for n, k, _, _ in MEASURES if n == measure)
@@ -199,7 +173,7 @@ def cheapest(rows, measure, bound, **knobs):
 
 
 def write_csv(rows, path, overwrite=False):
-    from ..files import write_atomically
+    from ..base.atomic import write_atomically
 
     names = list(rows[0])
 
@@ -210,30 +184,3 @@ def write_csv(rows, path, overwrite=False):
             writer.writerow(dict(row, front=" ".join(row["front"])))
 
     write_atomically(path, write, overwrite=overwrite)
-
-
-def plot_pareto(rows, path, overwrite=False):
-    """Each measure's error against its scene's time, log axes, the front drawn, one panel each."""
-    from ..files import write_atomically
-    from .paper import pyplot
-
-    plt = pyplot()
-
-    fig, axes = plt.subplots(3, 3, figsize=(13, 11))
-    for ax, (name, kind, _, error) in zip(axes.flat, MEASURES):
-        for variant in dict.fromkeys(r["variant"] for r in rows):
-            mine = [r for r in rows if r["variant"] == variant]
-            ax.scatter([r[f"t_{kind}"] for r in mine], [max(error(r[name]), 1e-16) for r in mine], s=10,
-                       label=variant, alpha=0.7)
-        front = sorted((r for r in rows if name in r["front"]), key=lambda r: r[f"t_{kind}"])
-        ax.step([r[f"t_{kind}"] for r in front], [max(error(r[name]), 1e-16) for r in front], "k-", where="post",
-                lw=1, marker="o", mfc="none", ms=7, label="Pareto front")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel(f"{kind} scene CPU time (s)")
-        ax.set_ylabel(name if error is abs else f"|{name} - 1|")
-    axes.flat[0].legend(fontsize=8)
-    fig.tight_layout()
-    write_atomically(path, lambda handle: fig.savefig(handle, dpi=110, format="png"), overwrite=overwrite,
-                     binary=True)
-    plt.close(fig)

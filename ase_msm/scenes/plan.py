@@ -71,7 +71,7 @@ def size(scene):
         nodes = int(np.prod(net.shape))
         return nodes, 9 * nodes
     if net.kind == "file":
-        from ..network import Network
+        from ..model.network import Network
 
         network = Network.load(net.path)
         return len(network), len(network.springs)

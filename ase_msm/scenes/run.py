@@ -13,16 +13,17 @@ from collections import Counter
 import numpy as np
 from ase.optimize import FIRE, LBFGS
 
-from .. import measures, springview
-from ..calculator import MSMCalculator
-from ..elastic import elastic_tensor, moduli
-from ..hardy import HardyProbes, node_probes
-from ..loads import expand, uniaxial_atoms
-from ..network import Network, cubic_lattice_network, random_network
-from ..solve import MSMNewton, curvature_scale
-from ..threads import one_blas_thread
+from ..analysis import measures
+from ..analysis.elastic import elastic_tensor, moduli
+from ..analysis.hardy import HardyProbes, node_probes
+from ..analysis.loads import expand, uniaxial_atoms
+from ..base.threads import one_blas_thread
+from ..io import springview
+from ..kernel.calculator import MSMCalculator
+from ..model.network import Network, cubic_lattice_network, random_network
+from ..static.newton import MSMNewton, curvature_scale
 from ..tuning import ikl_tune, kl_tune
-from . import files as scene_files
+from . import writers as scene_files
 from .plan import cache_keys
 from .spec import TUNING_OPTIONS, UNLOADED_OUTPUTS, SceneError, material_of
 
@@ -122,7 +123,7 @@ def relax(atoms, solver):
                 fmax=float(np.max(np.linalg.norm(forces, axis=1))) if len(forces) else 0.0)
 
 
-@one_blas_thread  # BLAS pinned to one thread around the numba work (ase_msm.threads)
+@one_blas_thread  # BLAS pinned to one thread around the numba work (ase_msm.base.threads)
 def run_scene(scene, logfile=None, cache=None, overwrite=False):
     """Run ``scene`` (a spec.Scene); returns the report dict (module docstring)."""
     outputs = set(scene.outputs)
@@ -245,7 +246,7 @@ def _profile(probes, scaled, relaxed, theory, axis):
 
 
 def elastic_metrics(network, springs, material):
-    """The elastic tensor of the unloaded periodic network (``ase_msm.elastic``): the relaxed
+    """The elastic tensor of the unloaded periodic network (``ase_msm.analysis.elastic``): the relaxed
     moduli, their ratios to the material's, the affine K and nu, and both tensors."""
     atoms = network.make_atoms(constrained=False)
     atoms.calc = MSMCalculator(springs, material=material)

@@ -5,8 +5,8 @@ import json
 import sys
 from dataclasses import dataclass, field
 
-from ..checks import FMAX_FLOOR
-from ..material import Material
+from ..base.checks import FMAX_FLOOR
+from ..model.material import Material
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -1,7 +1,7 @@
 """A sweep: the scene's grid of overrides, run point by point with shared effects."""
-from .. import springview
-from ..solve import ConvergenceError
-from . import files as scene_files
+from ..io import springview
+from ..static.newton import ConvergenceError
+from . import writers as scene_files
 from .run import run_scene
 from .spec import sweep_points
 

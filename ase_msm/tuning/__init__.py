@@ -21,9 +21,9 @@ Three layers: ``terms`` (the pre-strain and the objective's terms, with the term
 protocol), ``descent`` (the engine) and ``methods`` (what users call); their public
 names are all here.  ``elastic`` calibrates the response itself instead.
 """
-from ..measures import kl_score
+from ..analysis.measures import kl_score
+from .calibrate import ElasticReport, elastic_tune
 from .descent import CLAMP, METHODS, MIN_CHANGE, PROGRESS, TARGET, Options, clamp_box
-from .elastic import ElasticReport, elastic_tune
 from .methods import UPDATES, TuningReport, ikl_tune, kl_const, kl_tune, probe_nodes, variants
 from .terms import EPS, IDENTITY_6, VOIGT_WEIGHT, ForceBalance, Prestrain, ProbeStress, target_stress
 

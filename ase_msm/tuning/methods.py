@@ -17,11 +17,11 @@ import numpy as np
 from ase.parallel import world
 from ase.utils import IOContext
 
-from ..checks import check_open
-from ..hardy import bond_matrix, default_radius
-from ..material import D_RANGE
-from ..measures import check_table, kl_score
-from ..network import inner_mask
+from ..analysis.hardy import bond_matrix, default_radius
+from ..analysis.measures import check_table, kl_score
+from ..base.checks import check_open
+from ..model.material import D_RANGE
+from ..model.network import inner_mask
 from .descent import CLAMP, MIN_CHANGE, PROGRESS, TARGET, Options, _Descent, _is_number, _PaperStep
 from .terms import EPS, ForceBalance, Prestrain, ProbeStress, _vdot, target_stress
 

@@ -39,8 +39,8 @@ and needs the engine to re-evaluate states instead.
 import numba
 import numpy as np
 
-from ..forces import SpringArrays, compiled_kernel, spring_virials
-from ..measures import balance_score
+from ..analysis.measures import balance_score
+from ..kernel.forces import SpringArrays, compiled_kernel, spring_virials
 
 EPS = 0.01           # the pre-strain (L - L0) / L0 of Section 5.2
 VOIGT_WEIGHT = np.array([1.0, 1.0, 1.0, 2.0, 2.0, 2.0])  # A : B = sum_c w_c A_c B_c on Voigt rows
