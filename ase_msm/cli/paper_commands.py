@@ -7,8 +7,8 @@ import numpy as np
 
 from ..scenes.paper import BLOCK, CUTOFFS, block, cube, demo_scene, metric, swept
 from ..scenes.run import run_scene
-from ..scenes.spec import VARIANTS
 from ..scenes.sweep import run_sweep
+from ..tuning.registry import PAPER_VARIANTS as VARIANTS
 from .plots import VARIANT_METRICS, plot_sweep, plot_variants
 
 CUBE_COLUMNS = [(("kl_score", "S_kL"), "S_kL"), (("hardy_line", "mean_scaled"), "<s22>s"),

@@ -39,7 +39,9 @@ def write_state(db, report):
     from ..io.results import write_row
 
     state, scene = report["state"], report["scene"]
-    write_row(db, state["network"], state["springs"], state["atoms"], material=state["material"], scene=scene,
+    calibrated = state.get("D") is not None  # elastic-tune: the row's calculator has the calibrated D
+    write_row(db, state["network"], state["springs"], state["atoms"], material=None if calibrated else state["material"],
+              D=state["D"] if calibrated else None, scene=scene,
               variant=report.get("variant"), seed=report.get("seed"),
               metrics=dict(report["metrics"], **report.get("relaxation", {}),
                            times={k.replace(" ", "_").replace("-", "_"): v for k, v in report["times"].items()}))

@@ -22,7 +22,7 @@ from ..base.checks import check_open, check_positive
 from ..model.geometry import follow_images
 from ..model.material import D_RANGE, Material
 from ..model.springs import SpringTable
-from .forces import KernelPass, SpringArrays, spring_virials
+from .forces import BACKENDS, KernelPass, SpringArrays, spring_virials
 from .jacobian import Linearisation
 from .state import snapshot, system_changes
 
@@ -31,7 +31,7 @@ class SpringCollapseError(ValueError):
     """A spring shrank below the allowed fraction of its rest length."""
 
 
-PARAMETERS = ("springs", "material", "D", "volume", "min_length_ratio")
+PARAMETERS = ("springs", "material", "D", "volume", "min_length_ratio", "backend")
 
 
 class MSMCalculator(Calculator):
@@ -41,7 +41,9 @@ class MSMCalculator(Calculator):
     held by reference; a dict from ``SpringTable.todict()`` is accepted), the dispersion
     from ``material`` (a Material, or its ``todict()``) or ``D`` directly (exactly one of
     the two); ``volume`` for the stress (None: the cell volume); ``min_length_ratio``: a
-    spring shorter than this fraction of its rest length raises SpringCollapseError.
+    spring shorter than this fraction of its rest length raises SpringCollapseError;
+    ``backend``: the kernel that evaluates the pass, a name in ``ase_msm.kernel.forces.BACKENDS``
+    ("compiled": numba, the default; "reference": numpy).
     Any other keyword raises TypeError (ASE's own ``label``, ``directory``, ``atoms`` and
     ``restart`` are passed on to ase's Calculator).
 
@@ -72,7 +74,8 @@ class MSMCalculator(Calculator):
     """
 
     implemented_properties = ["energy", "free_energy", "forces", "stress", "stresses"]
-    default_parameters = {"material": None, "D": None, "volume": None, "min_length_ratio": 1e-6}
+    default_parameters = {"material": None, "D": None, "volume": None, "min_length_ratio": 1e-6,
+                          "backend": "compiled"}
     discard_results_on_any_change = True
     nolabel = True
     _pass = None  # the last KernelPass, valid for self.atoms
@@ -82,12 +85,12 @@ class MSMCalculator(Calculator):
 
     def __init__(self, springs: "SpringTable | dict", material: "Material | dict | None" = None,
                  D: float | None = None, volume: float | None = None, min_length_ratio: float = 1e-6,
-                 **kwargs):
+                 backend: str = "compiled", **kwargs):
         if (material is None) == (D is None):
             raise ValueError("give exactly one of material= or D=")
         self._arrays = None
         super().__init__(springs=springs, material=material, D=D, volume=volume,
-                         min_length_ratio=min_length_ratio, **kwargs)
+                         min_length_ratio=min_length_ratio, backend=backend, **kwargs)
 
     def _get_name(self) -> str:
         return "msm"  # ase.db's calculator column and get_calculator_class("msm")
@@ -115,6 +118,8 @@ class MSMCalculator(Calculator):
             if not (0.0 <= ratio < 1.0):
                 raise ValueError(f"min_length_ratio={kwargs['min_length_ratio']!r} must lie in [0, 1)")
             kwargs["min_length_ratio"] = ratio
+        if "backend" in kwargs and kwargs["backend"] not in BACKENDS:
+            raise ValueError(f"backend={kwargs['backend']!r}; choose one of {', '.join(BACKENDS)}")
         merged = {**self.parameters, **kwargs}
         if merged.get("material") is None and merged.get("D") is None:
             raise ValueError("give exactly one of material= or D=")
@@ -152,6 +157,9 @@ class MSMCalculator(Calculator):
                                 lambda self, value: self.set(min_length_ratio=value),
                                 doc="Shortest allowed spring length, as a fraction of its rest length.")
 
+    backend = property(lambda self: self.parameters["backend"], lambda self, value: self.set(backend=value),
+                       doc="The kernel backend's name (``ase_msm.kernel.forces.BACKENDS``).")
+
     @property
     def D(self) -> float:
         """The dispersion fraction in use: the material's D, or the D given directly."""
@@ -166,7 +174,7 @@ class MSMCalculator(Calculator):
     def arrays(self) -> SpringArrays:
         """The kernel's arrays for the current parameters, built on first use after a change."""
         if self._arrays is None:
-            self._arrays = SpringArrays(self.springs, self.D)
+            self._arrays = SpringArrays(self.springs, self.D, self.backend)
         return self._arrays
 
     def _volume(self, atoms):

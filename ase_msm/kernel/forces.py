@@ -36,6 +36,7 @@ import math
 import numpy as np
 
 from ..base.checks import finite_points
+from ..base.counters import count
 from ..model.geometry import NO_SHIFTS, check_cell, spring_vectors
 
 BACKENDS = {"compiled": "ase_msm.kernel.compiled", "reference": "ase_msm.kernel.reference"}  # name -> module with evaluate()
@@ -127,7 +128,6 @@ class KernelPass:
     ``threaded``: on numba's threads (``numba.set_num_threads``); not with ``node_virials``
     or periodic tables (the serial loops run then)."""
 
-    calls = 0  # evaluations so far, all instances (tests count skipped work with it)
 
     def __init__(self, positions_n3, arrays, collapse=0.0, node_virials=False, threaded=False, cell=None,
                  springs=True):
@@ -151,7 +151,7 @@ class KernelPass:
             self.n_bad += int(not self.n_bad and not math.isfinite(check))  # finite lengths, overflowing sums
 
     def _run(self, springs):
-        KernelPass.calls += 1
+        count("kernel_pass")
         self.has_springs = bool(springs)
         outputs = self.forces, self._S_p, self._L_p, self.J_n, self.virial, self.node_virials
         self.energy, gap, check = self.arrays.evaluate(self.positions, self.cell_33, self.arrays, self.collapse,

@@ -2,12 +2,15 @@
 computes only what its outputs need.  ``load_scene`` reads a TOML file, ``run_scene`` runs it,
 ``run_sweep`` runs a sweep's grid, ``plan.describe`` prints what would run.
 
-The loads and measures live below (``loads``, ``measures``); they are re-exported here for
+Which outputs exist and what they need: ``outputs.OUTPUTS``; the effects they are computed
+by: ``effects.EFFECTS``.  The loads and measures live below (``loads``, ``measures``); they are re-exported here for
 the code that imported them from the former ``scenes`` module.
 """
 from ..analysis.loads import expand, uniaxial_atoms
 from ..analysis.measures import deviation, uniform_expansion_theory
-from .run import COUNTS, line_points, run_scene
+from ..base.counters import COUNTS
+from .effects import line_points
+from .run import run_scene
 from .spec import OUTPUTS, VARIANTS, Scene, SceneError, load_scene, scene_from_dict
 from .sweep import run_sweep
 

@@ -18,8 +18,9 @@ import numpy as np
 
 from ..base.threads import one_blas_thread
 from ..static.newton import ConvergenceError
+from ..tuning.registry import PAPER_VARIANTS as VARIANTS
 from .run import run_scene
-from .spec import VARIANTS, scene_from_dict
+from .spec import scene_from_dict
 
 BOXES = dict(cube_box=[10.0, 10.0, 10.0], block_box=[35.0, 7.5, 7.5])
 FULL = dict(seeds=(1, 2), variants=VARIANTS, cutoffs=(0.80, 0.885, 0.97), radii=(1.0, 1.5, 2.5),

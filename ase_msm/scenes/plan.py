@@ -7,23 +7,15 @@ import json
 
 import numpy as np
 
-from .spec import UNLOADED_OUTPUTS, material_of
+from ..tuning.registry import VARIANTS
+from .effects import EFFECTS
+from .outputs import OUTPUTS, loaded
+from .spec import material_of
 
-SCALED = {"bulk_stress": "bulk_stress scaled", "hardy_line": "line stress scaled",
-          "strain_line": "line strain scaled"}
-RELAXED = {"bulk_stress": "bulk_stress", "hardy_line": "line stress", "strain_line": "line strain",
-           "hardy_nodes": "node stress", "young": "young", "poisson": "poisson",
-           "spring_forces": "spring_forces", "trajectory": "trajectory"}
-# seconds per effect on the paper cube (6,860 nodes, 54k springs), this machine, one BLAS thread
-CUBE_SPRINGS = 54_000
-SECONDS = {"network": 0.2, "stiffness": 0.01, "tuning kL-tune": 0.1, "tuning ikL-tune": 0.8, "kl_score": 0.007,
-           "bonds line": 0.035, "load": 0.002, "bulk_stress scaled": 0.003, "line stress scaled": 0.012,
-           "line strain scaled": 0.01, "relax newton": 0.1, "relax fire": 0.6, "relax lbfgs": 0.6,
-           "bonds nodes": 0.5, "bulk_stress": 0.003, "line stress": 0.012, "line strain": 0.01,
-           "node stress": 0.04, "young": 0.003, "poisson": 0.002, "spring_forces": 1.0, "trajectory": 0.03,
-           "elastic": 0.8}  # elastic: a periodic 10^3 cell (49k springs), Krylov, D = 0
-FIXED = ("bonds line", "line stress scaled", "line strain scaled", "line stress", "line strain")
-# relaxation time ~ springs^GROWTH (Newton: its Krylov iterations grow too; FIRE / LBFGS: steps ~ the box side)
+CUBE_SPRINGS = 54_000  # the paper cube, on which EFFECTS' seconds were measured
+# the relaxation on the paper cube by solver (seconds), and its growth ~ springs^GROWTH
+# (Newton: its Krylov iterations grow too; FIRE / LBFGS: steps ~ the box side)
+RELAX_SECONDS = {"newton": 0.1, "fire": 0.6, "lbfgs": 0.6}
 GROWTH = {"newton": 1.3, "fire": 4.0 / 3.0, "lbfgs": 4.0 / 3.0}
 
 
@@ -34,34 +26,27 @@ def key(*parts) -> str:
 def cache_keys(scene) -> dict:
     """{effect: key} for the effects a sweep shares: the spec sections each one reads."""
     net = key(scene.network)
-    variant = scene.stiffness.variant
-    table = key(net, scene.material, variant if variant == "k const" else "kL const", scene.stiffness.density)
+    variant = VARIANTS[scene.stiffness.variant]
+    table = key(net, scene.material, variant.rule, scene.stiffness.density)
     tuned = key(table, scene.stiffness)
     keys = {"network": net, "stiffness": table, "bonds line": key(net, scene.hardy),
             "relax": key(tuned, scene.load, scene.solver), "bonds nodes": key(net, "nodes", scene.hardy.radius)}
-    if variant in ("kL-tune", "ikL-tune"):
-        keys[f"tuning {variant}"] = tuned
+    if variant.method is not None:
+        keys[f"tuning {variant.name}"] = tuned
     return keys
 
 
 def effects(scene):
-    """The names of the effects ``scene`` needs, in the order the runner takes them."""
-    outputs = scene.outputs
-    plan = ["network", "stiffness"]
-    if scene.stiffness.variant in ("kL-tune", "ikL-tune"):
-        plan.append(f"tuning {scene.stiffness.variant}")
-    plan += [o for o in UNLOADED_OUTPUTS if o in outputs]
-    if not [o for o in outputs if o not in UNLOADED_OUTPUTS]:
-        return plan
-    if "hardy_line" in outputs or "strain_line" in outputs:
-        plan.append("bonds line")
-    plan.append("load")
-    plan += [SCALED[o] for o in SCALED if o in outputs]
-    plan.append("relax")
-    if "hardy_nodes" in outputs:
-        plan.append("bonds nodes")
-    plan += [RELAXED[o] for o in RELAXED if o in outputs]
-    return plan
+    """The names of the effects ``scene`` needs, in the order the runner takes them: the
+    network, its table, the variant's tuning, each output's effects, and the load and the
+    relaxation when an output loads the body (``outputs.OUTPUTS``)."""
+    variant = VARIANTS[scene.stiffness.variant]
+    needed = {"network", "stiffness"} | ({f"tuning {variant.name}"} if variant.method is not None else set())
+    for output in scene.outputs:
+        needed.update(OUTPUTS[output].effects)
+    if loaded(scene):
+        needed.update(("load", "relax"))
+    return [name for name in EFFECTS if name in needed]
 
 
 def size(scene):
@@ -105,9 +90,9 @@ def estimate(scene, seen=None):
                 continue
             seen.add(keys[name])
         if name == "relax":
-            seconds = SECONDS[f"relax {scene.solver.name}"] * scale ** GROWTH[scene.solver.name] * _relax_factor(scene)
+            seconds = RELAX_SECONDS[scene.solver.name] * scale ** GROWTH[scene.solver.name] * _relax_factor(scene)
         else:
-            seconds = SECONDS[name] * (1.0 if name in FIXED else scale)
+            seconds = EFFECTS[name].seconds * (1.0 if EFFECTS[name].fixed else scale)
         rows.append((name, seconds))
     return rows
 

@@ -7,20 +7,18 @@ from dataclasses import dataclass, field
 
 from ..base.checks import FMAX_FLOOR
 from ..model.material import Material
+from ..tuning.registry import OPTIONS as TUNING_OPTIONS
+from ..tuning.registry import VARIANTS as VARIANT_REGISTRY
+from .outputs import OUTPUTS as OUTPUT_REGISTRY
+from .outputs import UNLOADED, loaded
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
 
-OUTPUTS = ("bulk_stress", "hardy_line", "hardy_nodes", "strain_line", "kl_score", "young", "poisson",
-           "spring_forces", "trajectory", "elastic")
-UNLOADED_OUTPUTS = ("kl_score", "elastic")  # computed on the unloaded network
-VARIANTS = ("k const", "kL const", "kL-tune", "ikL-tune")
-TUNING_OPTIONS = {"kL-tune": ("eps", "clamp", "target", "min_change", "max_iter", "keep_modulus", "method"),
-                  "ikL-tune": ("eps", "clamp", "target", "min_change", "max_iter", "keep_modulus", "method",
-                               "update", "force_weight", "radius", "step")}
-UNIAXIAL_OUTPUTS = ("young", "poisson")
+OUTPUTS = tuple(OUTPUT_REGISTRY)  # the vocabulary of ``outputs = [...]`` (``outputs.OUTPUTS``)
+VARIANTS = tuple(VARIANT_REGISTRY)  # ``stiffness.variant`` (``ase_msm.tuning.registry``)
 
 
 class SceneError(ValueError):
@@ -202,26 +200,30 @@ def scene_from_dict(raw, source="<scene>"):
 
 
 def _check_scene(scene, source):
-    uniaxial = [o for o in scene.outputs if o in UNIAXIAL_OUTPUTS]
-    if uniaxial and scene.load.kind != "uniaxial":
-        _fail(source, "load.kind", scene.load.kind, f"outputs {uniaxial} need load.kind = 'uniaxial'")
-    if "elastic" in scene.outputs and scene.network.kind != "file" and not scene.network.pbc:
-        _fail(source, "network.pbc", scene.network.pbc, "output elastic needs a periodic network: network.pbc = "
-              "true, or network.kind = 'file' with a periodic network file (random_network(..., pbc=True).save)")
+    for kind in dict.fromkeys(OUTPUT_REGISTRY[o].load for o in scene.outputs if OUTPUT_REGISTRY[o].load):
+        if scene.load.kind != kind:
+            needing = [o for o in scene.outputs if OUTPUT_REGISTRY[o].load == kind]
+            _fail(source, "load.kind", scene.load.kind, f"outputs {needing} need load.kind = {kind!r}")
+    periodic = [f"output {o}" for o in scene.outputs if OUTPUT_REGISTRY[o].periodic]
+    variant = VARIANT_REGISTRY[scene.stiffness.variant]
+    if variant.periodic:
+        periodic.append(f"stiffness.variant = {variant.name!r}")
+    if periodic and scene.network.kind != "file" and not scene.network.pbc:
+        _fail(source, "network.pbc", scene.network.pbc, f"{', '.join(periodic)} needs a periodic network: network.pbc "
+              "= true, or network.kind = 'file' with a periodic network file (random_network(..., pbc=True).save)")
     if scene.network.pbc and scene.network.kind == "file":
         _fail(source, "network.pbc", True, "applies to random and lattice networks; a file is periodic or not as saved")
-    loaded = [o for o in scene.outputs if o not in UNLOADED_OUTPUTS]
-    if scene.network.pbc and loaded:
-        _fail(source, "network.pbc", True, f"outputs {loaded} load the body at its borders; a periodic network has "
-              f"none (it takes {', '.join(UNLOADED_OUTPUTS)})")
+    if scene.network.pbc and loaded(scene):
+        _fail(source, "network.pbc", True, f"outputs {loaded(scene)} load the body at its borders; a periodic network "
+              f"has none (it takes {', '.join(UNLOADED)})")
     if not -1.0 < scene.load.strain < 1.0:
         _fail(source, "load.strain", scene.load.strain, "must lie in (-1, 1)")
     if scene.network.kind == "file" and not scene.network.path:
         _fail(source, "network.path", "", "network.kind = 'file' needs a path")
-    allowed = TUNING_OPTIONS["ikL-tune"]  # all options; a variant takes those it has, so one table serves a sweep
-    for key, value in scene.stiffness.options.items():
-        if key not in allowed:
-            _fail(source, f"stiffness.options.{key}", value, f"not a tuning option; allowed: {', '.join(allowed)}")
+    for key, value in scene.stiffness.options.items():  # every variant's options: a variant takes its own,
+        if key not in TUNING_OPTIONS:                     # so one table serves a sweep over variants
+            _fail(source, f"stiffness.options.{key}", value,
+                  f"not a tuning option; allowed: {', '.join(TUNING_OPTIONS)}")
     try:
         material_of(scene)
     except ValueError as error:

@@ -2,6 +2,7 @@
 from ..io import springview
 from ..static.newton import ConvergenceError
 from . import writers as scene_files
+from .outputs import paths
 from .run import run_scene
 from .spec import sweep_points
 
@@ -21,7 +22,7 @@ def run_sweep(raw, scene, source="<scene>", logfile=None, overwrite=False, cache
         if len(scene.sweep):
             sub.name = f"{scene.name}[" + ", ".join(f"{k}={v}" for k, v in point.items()) + "]"
             sub.files.prefix = scene.files.prefix + "".join(f"_{v}" for v in point.values()).replace(" ", "")
-        scene_files.paths(sub, overwrite)  # every point's files are checked before any work
+        paths(sub, overwrite)  # every point's files are checked before any work
     results = []
     for point, sub in points:
         try:

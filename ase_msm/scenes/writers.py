@@ -5,9 +5,6 @@ import numpy as np
 from ..base.atomic import check_fresh, write_frames
 from ..io import springview
 
-SUFFIXES = {"trajectory": (".traj",), "hardy_nodes": ("_nodes.xyz",),
-            "spring_forces": ("_springs.png", "_springs.xyz")}
-
 
 def fresh(name, overwrite=False):
     """``name``, or FileExistsError in the scene's words if it exists and ``overwrite`` is not set."""
@@ -15,18 +12,6 @@ def fresh(name, overwrite=False):
         return check_fresh(name, overwrite)
     except FileExistsError:
         raise FileExistsError(f"{name} exists; pass --overwrite (overwrite=True) or change files.prefix") from None
-
-
-def paths(scene, overwrite=False):
-    """{output: path or (paths)} for the scene's file outputs; refuses existing files unless ``overwrite``."""
-    out = {}
-    for output, suffixes in SUFFIXES.items():
-        if output in scene.outputs:
-            names = [scene.files.prefix + suffix for suffix in suffixes]
-            for name in names:
-                fresh(name, overwrite)
-            out[output] = names[0] if len(names) == 1 else tuple(names)
-    return out
 
 
 def write_trajectory(path, *frames, overwrite=False):

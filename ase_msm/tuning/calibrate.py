@@ -41,6 +41,10 @@ class ElasticReport:
     history: list = field(default_factory=list)
     seconds: float = 0.0
 
+    def summary(self) -> dict:
+        """The scalars a scene report keeps: the calibrated D, the k scale, the relaxed moduli."""
+        return dict(D=self.D, scale=self.scale, K=self.K, G=self.G, nu=self.nu, tensors=len(self.history))
+
     def __str__(self):
         return (f"elastic-tune: D {self.D:.6g}, k x {self.scale:.6g}: relaxed K {self.K:.6g}, nu {self.nu:.6g} "
                 f"({len(self.history)} tensors, {self.seconds:.2f} s)")

@@ -3,7 +3,6 @@
     kl_const    Section 5.1, k L = const from Eq. 15
     kl_tune     Section 5.2, balance the forces on inner nodes under a uniform pre-strain
     ikl_tune    Section 5.3, also even out the Hardy stress at the nodes (Eqs 21-23)
-    variants    the four variants compared in the paper's Figures 11-13
 
 Each builds the pre-strain and its terms (``terms``), runs the descent engine
 (``descent``) through the shared loop ``_run`` (log, callback, stopping rules of
@@ -51,6 +50,10 @@ class TuningReport:
     seconds: float = 0.0
     clamped: int = 0
     stages: tuple = ()
+
+    def summary(self) -> dict:
+        """The scalars a scene report keeps: iterations, stop reason, final S_kL."""
+        return dict(iterations=self.iterations, stop_reason=self.stop_reason, S_kL=self.s_kl[-1])
 
     def __str__(self):
         error = f", stress error {self.stress_error[-1]:.3g}" if self.stress_error else ""
@@ -243,19 +246,3 @@ def ikl_tune(network, springs, material, *, eps=EPS, clamp=CLAMP, target=TARGET,
     report.stop_reason, report.clamped, report.stages = final.stop_reason, final.clamped, (kl_report,)
     report.seconds = time.perf_counter() - t0
     return table, report
-
-
-def variants(network, material, logfile=None) -> dict:
-    """The paper's four variants {name: (springs, report)}: k const, kL const, kL-tune, ikL-tune.
-
-    k and kL const from Eq. 15 (``Network.with_stiffness``, bulk density); both tunings
-    start from kL const with the paper's defaults.
-    """
-    t0 = time.perf_counter()
-    k_const = network.with_stiffness(material, "k")
-    out = {"k const": (k_const, TuningReport("k const", [kl_score(network, k_const)], stop_reason="closed form",
-                                             seconds=time.perf_counter() - t0))}
-    out["kL const"] = kl_const(network, material)
-    out["kL-tune"] = kl_tune(network, out["kL const"][0], material, logfile=logfile)
-    out["ikL-tune"] = ikl_tune(network, out["kL const"][0], material, logfile=logfile)
-    return out

@@ -99,7 +99,7 @@ main(args=["info", "--plugins"])
 
 
 def test_import_ase_msm_registers_the_calculator_without_numba(env):
-    script = f"""
+    script = """
 import sys
 import ase_msm
 assert "numba" not in sys.modules and "ase_msm.kernel.calculator" not in sys.modules, "import ase_msm must stay light"

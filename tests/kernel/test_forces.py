@@ -5,6 +5,7 @@ from conftest import MATERIALS, jiggle
 from matscipy.numerical import numerical_forces, numerical_hessian, numerical_stress
 
 from ase_msm import Material, MSMCalculator, SpringCollapseError, SpringTable
+from ase_msm.base.counters import COUNTS
 from ase_msm.kernel import compiled as kernel
 from ase_msm.kernel.forces import KernelPass, SpringArrays, compiled_kernel, energy, reference_kernel, spring_virials
 from ase_msm.scenes import expand, uniform_expansion_theory
@@ -153,9 +154,9 @@ def test_lattice_uniform_expansion_is_exact(lattice, material, rule):
 
 
 def calls_during(action):
-    before = KernelPass.calls
+    before = COUNTS["kernel_pass"]
     action()
-    return KernelPass.calls - before
+    return COUNTS["kernel_pass"] - before
 
 
 @pytest.mark.parametrize("D", [0.0, 0.2])

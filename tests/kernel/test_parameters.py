@@ -172,3 +172,25 @@ def test_trajectory_frames_and_db_rows_stay_small(strained_atoms, tmp_path):
         row_id = db.write(atoms)
     row = connect(tmp_path / "r.db").get(row_id)
     assert row.calculator == "msm" and row.calculator_parameters == atoms.calc.todict()
+
+
+def test_the_backend_is_a_calculator_parameter(small_random):
+    """MSMCalculator(backend=...) picks the kernel from the registry: the numpy backend gives
+    the compiled forces; the name travels in todict() and set() validates it."""
+    from ase_msm.kernel.forces import BACKENDS
+
+    springs = small_random.with_stiffness(Material(K=100.0, nu=0.4))
+    atoms = small_random.make_atoms(constrained=False)
+    atoms.positions = jiggle(atoms.positions * 1.01, 0.01)
+    atoms.calc = MSMCalculator(springs, D=0.3)
+    compiled = atoms.get_forces(), atoms.get_stress()
+    assert atoms.calc.backend == "compiled" and "backend" not in atoms.calc.todict()
+    atoms.calc.set(backend="reference")
+    assert "forces" not in atoms.calc.results and atoms.calc.arrays.backend == "reference"
+    reference = atoms.get_forces(), atoms.get_stress()
+    for a, b in zip(compiled, reference):
+        assert np.abs(a - b).max() <= 1e-12 * np.abs(a).max()
+    again = MSMCalculator(**atoms.calc.todict(springs=True))
+    assert again.backend == "reference" and again.todict()["backend"] == "reference"
+    with pytest.raises(ValueError, match="backend='gpu'; choose one of " + ", ".join(BACKENDS)):
+        MSMCalculator(springs, D=0.3, backend="gpu")

@@ -4,6 +4,7 @@ import pytest
 from ase import Atoms
 from conftest import periodic_table
 
+from ase_msm.base.counters import COUNTS
 from ase_msm.kernel.calculator import MSMCalculator
 from ase_msm.kernel.forces import KernelPass, SpringArrays, compiled_kernel, energy, reference_kernel, spring_virials
 from ase_msm.kernel.jacobian import Linearisation
@@ -137,9 +138,9 @@ def test_calculator_takes_the_cell_and_checks_pbc(cloud):
 
 def test_backend_is_chosen_by_the_arrays(cloud):
     x_n3, box, springs = cloud
-    calls = KernelPass.calls
+    calls = COUNTS["kernel_pass"]
     ref = reference_kernel(x_n3, SpringArrays(springs, 0.3), cell=np.diag(box))
-    assert KernelPass.calls == calls + 1  # the numpy backend runs through KernelPass too
+    assert COUNTS["kernel_pass"] == calls + 1  # the numpy backend runs through KernelPass too
     assert SpringArrays(springs, 0.3, backend="reference").backend == "reference"
     assert np.allclose(compiled_kernel(x_n3, SpringArrays(springs, 0.3, backend="reference"), cell=np.diag(box))[0], ref[0])
     with pytest.raises(ValueError, match="backend='gpu'; choose one of"):

@@ -1,4 +1,5 @@
 """Scenes: the spec and its errors, the plan, only-what-is-asked (by counting), the report, files."""
+import dataclasses
 import glob
 import json
 import os
@@ -8,15 +9,17 @@ import pytest
 from ase.io import read
 
 import ase_msm.analysis.hardy
-import ase_msm.scenes.run as scene_run
+import ase_msm.scenes.effects as scene_effects
 from ase_msm import Material, random_network
 from ase_msm.analysis.hardy import HardyProbes
 from ase_msm.analysis.measures import deviation
+from ase_msm.base.counters import COUNTS
 from ase_msm.cli import main
 from ase_msm.kernel.forces import spring_virials
 from ase_msm.scenes import OUTPUTS, Scene, SceneError, line_points, load_scene, run_scene, scene_from_dict
 from ase_msm.scenes.plan import describe, effects, estimate
 from ase_msm.scenes.spec import sweep_points
+from ase_msm.tuning.registry import VARIANTS
 
 EXAMPLES = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "..", "examples", "scenes", "*.toml")))
 SMALL = dict(network=dict(box=[6.0, 6.0, 6.0], seed=5), files=dict(prefix="small"))
@@ -113,7 +116,7 @@ def test_a_failed_relaxation_is_reported_not_raised(tmp_path, capsys, monkeypatc
 
     def fails(atoms, solver):
         raise ConvergenceError("the network is floppy: node 7")
-    monkeypatch.setattr(scene_run, "relax", fails)
+    monkeypatch.setattr(scene_effects, "relax", fails)
     path = tmp_path / "s.toml"
     path.write_text(small(outputs=["bulk_stress"]).to_toml())
     assert main(["run", str(path)]) == 1
@@ -129,15 +132,13 @@ def test_plan_follows_the_outputs():
     assert "bonds line" not in effects(small(outputs=["bulk_stress"]))
 
 
-def test_runs_only_the_planned_effects(bond_builds):
+def test_runs_only_the_planned_effects(bond_builds, monkeypatch):
     tunings = []
-    original = scene_run.ikl_tune
-    scene_run.ikl_tune = lambda *a, **k: tunings.append(1) or original(*a, **k)
-    try:
-        scene = small(outputs=["bulk_stress"], stiffness=dict(variant="kL-tune"))
-        report = run_scene(scene)
-    finally:
-        scene_run.ikl_tune = original
+    ikl = VARIANTS["ikL-tune"]
+    monkeypatch.setitem(VARIANTS, "ikL-tune", dataclasses.replace(
+        ikl, method=lambda *a, **k: tunings.append(1) or ikl.method(*a, **k)))
+    scene = small(outputs=["bulk_stress"], stiffness=dict(variant="kL-tune"))
+    report = run_scene(scene)
     assert report["effects"] == effects(scene)
     assert not bond_builds and not tunings  # no Hardy output: no bond matrix; kL-tune: no ikL-tune
     assert report["counts"] == dict(network=1, tuning=1, relaxation=1)
@@ -148,10 +149,10 @@ def test_runs_only_the_planned_effects(bond_builds):
 
 
 def test_kl_score_alone_neither_loads_nor_relaxes():
-    before = dict(scene_run.COUNTS)
+    before = dict(COUNTS)
     report = run_scene(small(outputs=["kl_score"]))
     assert report["effects"] == ["network", "stiffness", "kl_score"]
-    assert scene_run.COUNTS["relaxation"] == before.get("relaxation", 0)
+    assert COUNTS["relaxation"] == before.get("relaxation", 0)
     assert 0.05 < report["metrics"]["kl_score"]["S_kL"] < 0.2
 
 
@@ -194,7 +195,7 @@ def test_cube_report_physics_and_files(tmp_path, monkeypatch):
     assert np.allclose(nodes.positions, frames[1].positions)
     assert set(nodes.arrays) >= {"hardy_yy", "von_mises", "disp"}
     assert not glob.glob(".*.part")
-    with pytest.raises(FileExistsError, match="small.traj exists"):
+    with pytest.raises(FileExistsError, match=r"small(\.traj|_nodes\.xyz) exists; pass --overwrite"):
         run_scene(scene)
     assert os.path.getsize("small.traj") > 0
 
@@ -203,9 +204,9 @@ def test_cli_run_json_set_outputs_and_plan(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     path = tmp_path / "s.toml"
     path.write_text(small(outputs=["bulk_stress"]).to_toml())
-    before = dict(scene_run.COUNTS)
+    before = dict(COUNTS)
     assert main(["run", str(path), "--plan", "--outputs", "kl_score,hardy_line"]) == 0
-    assert "bonds line" in capsys.readouterr().out and dict(scene_run.COUNTS) == before  # nothing ran
+    assert "bonds line" in capsys.readouterr().out and dict(COUNTS) == before  # nothing ran
     assert main(["run", str(path), "--json", "r.json", "--quiet", "--set", "material.nu=0.4",
                  "--outputs", "kl_score,bulk_stress"]) == 0
     out = capsys.readouterr().out
@@ -268,10 +269,10 @@ def test_spring_forces_sweep_writes_figure3_files(tmp_path, monkeypatch):
     os.remove("small_springs_sweep.png")
     for name in ("small_0.0_springs.png", "small_0.0_springs.xyz"):
         os.remove(name)  # only the last point's files exist: still refused before any work
-    relaxations = scene_run.COUNTS["relaxation"]
+    relaxations = COUNTS["relaxation"]
     with pytest.raises(FileExistsError, match="small_0.25_springs.png exists"):
         run_sweep(raw, scene_from_dict(raw))
-    assert scene_run.COUNTS["relaxation"] == relaxations and not os.path.exists("small_0.0_springs.png")
+    assert COUNTS["relaxation"] == relaxations and not os.path.exists("small_0.0_springs.png")
 
 
 def test_lattice_and_saved_networks(tmp_path):
