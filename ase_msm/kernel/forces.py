@@ -21,10 +21,15 @@ is only a report.  Spring vectors come from ``ase_msm.model.geometry`` (free or 
 ``KernelPass`` is one evaluation (forces, energy and virial in one call) by the backend
 that ``SpringArrays.backend`` names: "compiled" (the numba loops of ``ase_msm.kernel.compiled``)
 or "reference" (numpy, ``ase_msm.kernel.reference``).  A backend is a module with
-``evaluate(x_n3, cell_33, arrays, collapse, out, threaded)`` that fills the output
-arrays of ``out`` (a KernelPass) and returns (energy, min_p L_p - collapse L0_p, a
-number that is finite iff the inputs and sums were); ``BACKENDS`` lists them, so a new
-one (a GPU kernel, say) is one module and one line here.  The tests check the backends
+
+    evaluate(x_n3, cell_33, arrays, collapse, outputs, store=True, threaded=False)
+
+that fills ``outputs`` = (f_n3, S_p, L_p, J_n, virial_6, node_virial_n6 or None), the
+KernelPass's own arrays, in place (S_p and L_p may be left unwritten when ``store`` is
+false; ``threaded`` asks for the multi-threaded loop where the backend has one) and
+returns (energy, min_p L_p - collapse L0_p, a number that is finite iff the inputs and
+sums were); ``BACKENDS`` lists them, so a new one (a GPU kernel, say) is one module and
+one line here.  The tests check the backends
 against each other.  ``compiled_kernel`` and ``reference_kernel`` give a pass as a
 tuple, raising on non-finite positions.
 """
