@@ -4,7 +4,8 @@ Every physical argument is checked at parse time (``ase_msm.cli.args``): a bad v
 argparse error (exit code 2, no traceback).  Output files are refused if they exist
 (``--overwrite`` replaces them) and are written under a temporary name, renamed only when
 the run succeeds.  ``--db FILE`` appends one ase.db row per finished state
-(``ase_msm.io.results``); ``--quiet`` prints nothing but errors.  ``demo``, ``cube``, ``variants``
+(``ase_msm.io.results``; for ``elastic`` the network's state with the tensors and moduli as
+metrics); ``--quiet`` prints nothing but errors.  ``demo``, ``cube``, ``variants``
 and ``young`` are thin wrappers of the scene runner (``ase_msm.scenes.paper``); ``run
 SCENE.toml`` and ``pareto`` come from ``ase_msm.cli.scene_commands``; ``elastic NETWORK.npz`` prints
 the elastic tensor of a periodic network (``ase_msm.analysis.elastic``).
@@ -57,7 +58,24 @@ def _elastic(args):
         write_atomically(args.json, lambda handle: json.dump(data, handle, indent=1, default=float),
                          overwrite=args.overwrite)
         print(f"wrote {args.json}")
+    if args.db:
+        _elastic_row(args, atoms, result)
     return 0
+
+
+def _elastic_row(args, atoms, result):
+    """One ase.db row: the file's network in its state, the tensors as arrays and the moduli as
+    key-value pairs (``relaxed_moduli_K``, ``affine_moduli_nu``, ...; ``ase_msm.io.results``)."""
+    import numpy as np
+
+    from ..io.results import write_row
+    from ..model.network import Network
+
+    metrics = {key: np.asarray(value) if isinstance(value, list) else value
+               for key, value in result.todict().items() if key != "D"}  # D: the row's own key
+    row = write_row(args.db, Network.load(args.network), atoms.calc.springs, atoms, D=atoms.calc.D,
+                    scene="elastic", metrics=metrics)
+    print(f"wrote row {row} of {args.db}")
 
 
 def _subcommand(sub, name, summary, run, outputs=()):
@@ -99,17 +117,14 @@ def build_parser() -> argparse.ArgumentParser:
     young.add_argument("--seed", type=seed, default=1, help="random seed of the network")
     young.add_argument("--plot", default="young_sweep.png", help="with --sweep: plot file ('' for none)")
     add_scene_commands(sub, _subcommand)  # run SCENE.toml, pareto
-    summary = "the 6 x 6 elastic tensor of a periodic network, affine and relaxed, with K, G, E, nu"
-    elastic = sub.add_parser("elastic", help=summary, description=summary,
-                             formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    add_common_options(elastic)
+    elastic = _subcommand(sub, "elastic", "the 6 x 6 elastic tensor of a periodic network, affine and relaxed, "
+                          "with K, G, E, nu", _elastic, ("json",))
     elastic.add_argument("network", type=network_file, help="periodic network file (Network.save's .npz)")
     dispersion_of = elastic.add_mutually_exclusive_group()
     dispersion_of.add_argument("--D", type=dispersion, help="dispersion fraction; none given: the file's D, else 0")
     dispersion_of.add_argument("--nu", type=poisson_ratio, help="or set D from this Poisson ratio (Eq. 12)")
     elastic.add_argument("--affine", action="store_true", help="the affine (unrelaxed) tensor only")
     elastic.add_argument("--json", metavar="FILE", help="write the tensors and moduli as JSON")
-    elastic.set_defaults(run=_elastic, outputs=("json",), command_parser=elastic)
     return parser
 
 
