@@ -62,7 +62,25 @@ def moduli(C_66) -> dict:
     2 <C44> / (<C11> - <C12>) over the three axes (1 when isotropic) and the universal
     anisotropy index A^U = 5 G_V / G_R + K_V / K_R - 6 (0 when isotropic); ``min_eigenvalue``
     of the symmetric part of C (Voigt, engineering strain): not positive means the body is
-    mechanically unstable (Born's criterion) and its moduli describe no stable solid."""
+    mechanically unstable (Born's criterion) and its moduli describe no stable solid.
+
+    Parameters
+    ----------
+    C_66 : array_like, shape (6, 6)
+        Stiffness, eV/Å^3, Voigt xx yy zz yz xz xy, engineering shear strain.
+
+    Returns
+    -------
+    dict
+        Floats: ``K``, ``G``, ``E`` (eV/Å^3, Hill), ``nu``, ``K_voigt``, ``K_reuss``,
+        ``G_voigt``, ``G_reuss`` (eV/Å^3), ``zener``, ``universal_anisotropy``,
+        ``min_eigenvalue`` (eV/Å^3).
+
+    Raises
+    ------
+    ValueError
+        For a matrix that is not finite 6 x 6, or a singular one.
+    """
     C = np.asarray(C_66, dtype=np.float64)
     if C.shape != (6, 6) or not np.all(np.isfinite(C)):
         raise ValueError(f"a stiffness must be a finite 6 x 6 matrix, got shape {C.shape}")
@@ -93,7 +111,21 @@ class ElasticTensor:
 
     ``affine``: nodes follow the strain; ``relaxed``: nodes relaxed (None if not asked);
     ``C`` is the relaxed one when computed, else the affine; ``stress`` the reference stress
-    (Voigt, eV/Å^3); ``moduli`` those of C (see ``moduli``), also as attributes K, G, E, nu."""
+    (Voigt, eV/Å^3); ``moduli`` those of C (see ``moduli``), also as attributes K, G, E, nu.
+
+    Attributes
+    ----------
+    affine : ndarray, shape (6, 6)
+        Nodes follow the strain, eV/Å^3.
+    relaxed : ndarray, shape (6, 6), or None
+        Nodes relaxed, eV/Å^3 (None unless asked for).
+    stress : ndarray, shape (6,)
+        The reference stress, eV/Å^3, Voigt, ASE sign.
+    volume : float
+        The reference cell volume, Å^3.
+    D : float
+        The calculator's dispersion fraction.
+    """
 
     affine: np.ndarray
     relaxed: np.ndarray | None
@@ -183,6 +215,31 @@ def elastic_tensor(atoms, relaxed: bool = True, fmax: float | None = None, solve
     to DIRECT_MAX_NODES nodes).  Constraints are refused (every node moves).  See the module docstring for
     the definition (d sigma / d e, engineering shear strain; the Birch coefficients when
     the reference is stressed).
+
+    Parameters
+    ----------
+    atoms : ase.Atoms
+        A periodic network (pbc all True, no constraints) with an MSMCalculator whose
+        ``volume`` is None.
+    relaxed : bool
+        Also the relaxed tensor.
+    fmax : float, optional
+        Largest force allowed at the reference for the relaxed tensor, eV/Å.
+    solver : {"auto", "direct", "krylov"}
+        The linear solver of the relaxation.
+    rtol : float
+        Relative residual of the Krylov solve.
+
+    Returns
+    -------
+    ElasticTensor
+        The tensors (6, 6) in eV/Å^3 and the reference stress and volume.
+
+    Raises
+    ------
+    ValueError
+        For a free network or pbc not all True, constraints, a fixed ``calc.volume``, an
+        unknown solver, a reference out of equilibrium (relaxed), or floppy modes.
     """
     if solver not in SOLVERS:
         raise ValueError(f"solver={solver!r}; choose one of {SOLVERS}")

@@ -174,6 +174,39 @@ class HardyProbes:
     1.5 times the mean reference spring length (the mean rest length for a network's
     own positions).  Every probe must cover springs spanning all three directions
     (else the strain fit is singular): a probe that does not raises ValueError.
+
+    Parameters
+    ----------
+    points_m3 : array_like, shape (M, 3)
+        Probe centres, Å.
+    reference_positions_n3 : array_like, shape (N, 3)
+        Node positions of the reference state the bond matrix is built in, Å.
+    pairs_p2 : array_like of int, shape (P, 2)
+        The springs' nodes, in the calculator's spring order.
+    radius : float, optional
+        Probe radius, Å (default 1.5 <L>).
+    shift_p3 : array_like of int, shape (P, 3), optional
+        Cell shifts of a periodic table.
+    cell : array_like, shape (3, 3), optional
+        The reference cell of a periodic table.
+
+    Attributes
+    ----------
+    bonds : scipy.sparse.csr_matrix, shape (M, P)
+        The bond values B_mp (Eq. 16): the fraction of spring p's influence sphere
+        (radius L_p / 2 at its midpoint) inside probe m, in the reference state.
+    radius : float
+        Å.
+    volume : float
+        The probe volume, Å^3.
+    touched_p : ndarray of int
+        The springs that touch a probe (the only ones ``stress`` and ``strain`` read).
+
+    Raises
+    ------
+    ValueError
+        For non-finite points or positions, pairs out of range, a radius that is not
+        positive, or a probe whose springs do not span three directions.
     """
 
     def __init__(self, points_m3, reference_positions_n3, pairs_p2, radius: float | None = None, shift_p3=None,
@@ -229,11 +262,39 @@ class HardyProbes:
         return np.swapaxes(np.linalg.solve(self.normal_m33, np.swapaxes(moment_m33, 1, 2)), 1, 2)
 
     def deformation_gradient(self, positions_n3, cell=None) -> np.ndarray:
-        """Least-squares F_m (M, 3, 3) over each probe's springs, weighted by B_mp."""
+        """Least-squares F_m (M, 3, 3) over each probe's springs, weighted by B_mp.
+
+        Parameters
+        ----------
+        positions_n3 : array_like, shape (N, 3)
+            Deformed node positions, Å.
+        cell : array_like, shape (3, 3), optional
+            The deformed cell of a periodic table.
+
+        Returns
+        -------
+        ndarray, shape (M, 3, 3)
+            F_m with d_p ~ F_m d0_p (dimensionless).
+        """
         return self._fit(self._bonds_t @ _outer9(self._vectors(positions_n3, cell), self._d0_t3))
 
     def strain(self, positions_n3, measure: str = "small", cell=None) -> np.ndarray:
-        """Local strain (M, 6) Voigt rows, tensor components: sym(F) - I or (F^T F - I) / 2."""
+        """Local strain (M, 6) Voigt rows, tensor components: sym(F) - I or (F^T F - I) / 2.
+
+        Parameters
+        ----------
+        positions_n3 : array_like, shape (N, 3)
+            Deformed node positions, Å.
+        measure : {"small", "green"}
+            Small strain sym(F) - I, or the Green-Lagrange strain (F^T F - I) / 2.
+        cell : array_like, shape (3, 3), optional
+            The deformed cell of a periodic table.
+
+        Returns
+        -------
+        ndarray, shape (M, 6)
+            Voigt xx yy zz yz xz xy, tensor (not engineering) shear components.
+        """
         if measure not in MEASURES:
             raise ValueError(f"measure={measure!r}; choose one of {MEASURES}")
         F = self.deformation_gradient(positions_n3, cell)
@@ -244,7 +305,23 @@ class HardyProbes:
         return tensor[:, VOIGT_I, VOIGT_J]
 
     def stress(self, atoms) -> np.ndarray:
-        """Hardy (Cauchy) stress (M, 6) at the probes, Eq. 16 over the deformed probe volume."""
+        """Hardy (Cauchy) stress (M, 6) at the probes, Eq. 16 over the deformed probe volume.
+
+        Parameters
+        ----------
+        atoms : ase.Atoms
+            With an MSMCalculator whose springs are those the probes were built for.
+
+        Returns
+        -------
+        ndarray, shape (M, 6)
+            eV/Å^3, Voigt xx yy zz yz xz xy, ASE sign (tension positive).
+
+        Raises
+        ------
+        ValueError
+            Without an MSMCalculator, or for another spring table.
+        """
         calc = msm_calculator(atoms, "Hardy stress needs")
         if not np.array_equal(calc.springs.pairs_p2, self.pairs_p2):
             raise ValueError("the calculator's springs are not the springs these probes were built for")
@@ -258,7 +335,22 @@ class HardyProbes:
 
 
 def node_probes(network, radius: float | None = None, inner_only: bool = False) -> "HardyProbes":
-    """HardyProbes at the nodes of ``network`` (all, or the inner ones), reference = its positions."""
+    """HardyProbes at the nodes of ``network`` (all, or the inner ones), reference = its positions.
+
+    Parameters
+    ----------
+    network : Network
+        Its positions are the reference state and the probe centres.
+    radius : float, optional
+        Probe radius, Å (default 1.5 times the mean rest length).
+    inner_only : bool
+        Probes at the inner nodes only.
+
+    Returns
+    -------
+    HardyProbes
+        M = N probes (or the number of inner nodes).
+    """
     points = network.positions[network.inner] if inner_only else network.positions
     if radius is None:
         radius = default_radius(network.springs.rest_length_p)
@@ -273,6 +365,18 @@ def hardy_stresses(atoms, radius: float | None = None) -> np.ndarray:
     defaults to 1.5 times the mean rest length of the calculator's springs.  Compare
     ``atoms.get_stresses()``: each spring's virial split half to each node, over the
     calculator's volume, which sums to ``atoms.get_stress()``.
+
+    Parameters
+    ----------
+    atoms : ase.Atoms
+        N nodes with an MSMCalculator.
+    radius : float, optional
+        Probe radius, Å.
+
+    Returns
+    -------
+    ndarray, shape (N, 6)
+        eV/Å^3, Voigt xx yy zz yz xz xy, ASE sign.
     """
     springs = msm_calculator(atoms, "Hardy stress needs").springs
     if radius is None:
@@ -283,7 +387,24 @@ def hardy_stresses(atoms, radius: float | None = None) -> np.ndarray:
 
 
 def von_mises(stress_x6) -> np.ndarray:
-    """Von Mises equivalent stress of Voigt rows (..., 6), xx yy zz yz xz xy."""
+    """Von Mises equivalent stress of Voigt rows (..., 6), xx yy zz yz xz xy.
+
+    Parameters
+    ----------
+    stress_x6 : array_like, shape (..., 6)
+        Stress rows in Voigt order, any unit.
+
+    Returns
+    -------
+    ndarray, shape (...)
+        sqrt(((s_xx - s_yy)^2 + (s_yy - s_zz)^2 + (s_zz - s_xx)^2) / 2 + 3 (s_yz^2 + s_xz^2 + s_xy^2)),
+        in the unit of the stress.
+
+    Raises
+    ------
+    ValueError
+        When the last axis is not of length 6.
+    """
     s = np.asarray(stress_x6, dtype=np.float64)
     if s.shape[-1:] != (6,):
         raise ValueError(f"stress must have Voigt rows (..., 6), got shape {s.shape}")

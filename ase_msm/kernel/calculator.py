@@ -28,7 +28,13 @@ from .state import snapshot, system_changes
 
 
 class SpringCollapseError(ValueError):
-    """A spring shrank below the allowed fraction of its rest length."""
+    """A spring shrank below the allowed fraction of its rest length.
+
+    Parameters
+    ----------
+    message : str
+        Names the spring, its length and the allowed fraction (``min_length_ratio``).
+    """
 
 
 PARAMETERS = ("springs", "material", "D", "volume", "min_length_ratio")
@@ -37,13 +43,36 @@ PARAMETERS = ("springs", "material", "D", "volume", "min_length_ratio")
 class MSMCalculator(Calculator):
     """ASE calculator for a mass-spring network.
 
-    Parameters (kept in ``calc.parameters``, ASE style): ``springs`` (the SpringTable,
-    held by reference; a dict from ``SpringTable.todict()`` is accepted), the dispersion
-    from ``material`` (a Material, or its ``todict()``) or ``D`` directly (exactly one of
-    the two); ``volume`` for the stress (None: the cell volume); ``min_length_ratio``: a
-    spring shorter than this fraction of its rest length raises SpringCollapseError.
-    Any other keyword raises TypeError (ASE's own ``label``, ``directory``, ``atoms`` and
-    ``restart`` are passed on to ase's Calculator).
+    Parameters
+    ----------
+    springs : SpringTable or dict
+        The springs (held by reference), or ``SpringTable.todict()``; k in eV/Å^2, L0 in Å.
+    material : Material or dict, optional
+        The dispersion D comes from it (give ``material`` or ``D``, exactly one).
+    D : float, optional
+        The dispersion fraction directly, in (-0.5, 1).
+    volume : float, optional
+        Volume for the stress, Å^3 (default None: the cell volume).
+    min_length_ratio : float
+        In [0, 1): a spring shorter than this fraction of its rest length raises
+        SpringCollapseError.
+    **kwargs
+        ASE's ``label``, ``directory``, ``atoms`` and ``restart``; any other keyword
+        raises TypeError.
+
+    Raises
+    ------
+    TypeError
+        For an unknown keyword.
+    ValueError
+        For both or neither of ``material`` and ``D``, a D outside (-0.5, 1), a volume
+        that is not a positive finite number, a ``min_length_ratio`` outside [0, 1), a
+        springs or material argument of another type.
+
+    Notes
+    -----
+    The parameters are kept in ``calc.parameters``, ASE style; ASE's own ``label``,
+    ``directory``, ``atoms`` and ``restart`` are passed on to ase's Calculator.
 
     **Only the material's D is used.**  The stiffness lives in the spring table
     (``Network.with_stiffness(material)``, Eq. 15), so ``calc.set(material=Material(K=200,
@@ -265,7 +294,15 @@ class MSMCalculator(Calculator):
         return self._pass
 
     def spring_tensions(self, atoms) -> tuple[np.ndarray, np.ndarray]:
-        """Scalar spring forces S_p and lengths L_p at ``atoms`` (negative S: the spring pulls)."""
+        """Scalar spring forces S_p and lengths L_p at ``atoms`` (negative S: the spring pulls).
+
+        Returns
+        -------
+        S_p : ndarray, shape (P,)
+            Spring tensions, eV/Å (Section 3's S_p: direct plus dispersive part).
+        L_p : ndarray, shape (P,)
+            Spring lengths, Å.
+        """
         last = self.kernel_pass(atoms, springs=True)
         return last.S_p, last.L_p
 
@@ -283,6 +320,17 @@ class MSMCalculator(Calculator):
         and matscipy.numerical.numerical_hessian returns its transpose (rows: the
         displaced coordinate).  Constraints are ignored.  ``format``: "sparse" (scipy
         CSR) or "dense" (numpy array).  See ``ase_msm.kernel.jacobian``.
+
+        Parameters
+        ----------
+        atoms : ase.Atoms
+            The state (N nodes).
+        format : {"sparse", "dense"}
+
+        Returns
+        -------
+        scipy.sparse.csr_matrix or ndarray, shape (3N, 3N)
+            eV/Å^2.
         """
         if format not in ("sparse", "dense"):
             raise ValueError(f"format={format!r}; choose 'sparse' or 'dense'")

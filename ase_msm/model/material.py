@@ -40,6 +40,32 @@ class Material:
 
     ``Material(K=100, nu=0.25)``, ``Material.from_E_nu(E, nu)``,
     ``Material.from_C_D(C, D)``.  Units: C, K, E, mu, lam in eV/Å^3 (k0/a0).
+    The derived constants are properties: ``mu`` (Eq. 9), ``lam`` (Eq. 10), ``K``
+    (Eq. 11), ``nu`` (Eq. 12), ``E`` (Eq. 13).
+
+    Parameters
+    ----------
+    K : float, optional
+        Bulk modulus, eV/Å^3 (> 0); give it with ``nu``.
+    nu : float, optional
+        Poisson ratio, in the open interval (-1, 0.5); D follows from Eq. 12.
+    C : float, optional, keyword only
+        Total interaction modulus, eV/Å^3 (> 0); give it with ``D`` instead of (K, nu).
+    D : float, optional, keyword only
+        Dispersion fraction, in the open interval (-0.5, 1).
+
+    Attributes
+    ----------
+    C : float
+        Total interaction modulus, eV/Å^3.
+    D : float
+        Dispersion fraction (what ``MSMCalculator`` uses of the material).
+
+    Raises
+    ------
+    ValueError
+        For a mix of the two pairs, a missing member of a pair, K or C not positive,
+        nu outside (-1, 0.5) or D outside (-0.5, 1) (the message names the value).
     """
 
     C: float
@@ -71,11 +97,15 @@ class Material:
 
     @classmethod
     def from_C_D(cls, C: float, D: float) -> "Material":
+        """The material of modulus ``C`` (eV/Å^3) and dispersion ``D``: ``Material(C=C, D=D)``."""
         return cls(C=C, D=D)
 
     @classmethod
     def from_E_nu(cls, E: float, nu: float) -> "Material":
-        """E = 3K(1 - 2 nu), so K = E / (3 (1 - 2 nu))."""
+        """The material of Young's modulus ``E`` (eV/Å^3, > 0) and Poisson ratio ``nu`` in (-1, 0.5).
+
+        E = 3K(1 - 2 nu), so K = E / (3 (1 - 2 nu)).  ValueError for E <= 0 or nu outside.
+        """
         E = _check_positive("E", E)
         nu = _check_open("nu", nu, NU_RANGE)
         return cls(K=E / (3.0 * (1.0 - 2.0 * nu)), nu=nu)

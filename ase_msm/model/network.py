@@ -25,7 +25,36 @@ FORMAT = "ase_msm.network/1"
 
 class Network:
     """Nodes, springs and the inner mask of one body (a box from 0 to ``box``), free or
-    periodic as its spring table (``springs.periodic``: the box is the cell, all nodes inner)."""
+    periodic as its spring table (``springs.periodic``: the box is the cell, all nodes inner).
+
+    Parameters
+    ----------
+    positions : array_like, shape (N, 3)
+        Node positions, Å (finite).
+    springs : SpringTable
+        The springs, for ``N`` nodes (stiffness 1 until ``with_stiffness``).
+    box : array_like, shape (3,)
+        Box edge lengths, Å (the box runs from 0 to ``box``; the cell of a periodic table).
+    cutoff : float
+        The spring cutoff, Å (> 0): nodes closer than it to a box face are not inner.
+    inner : array_like of bool, shape (N,), optional
+        Inner mask (default: farther than ``cutoff`` from every face; all nodes when periodic).
+
+    Attributes
+    ----------
+    positions : ndarray, shape (N, 3)
+    springs : SpringTable
+    box : ndarray, shape (3,)
+    cutoff : float
+    inner : ndarray of bool, shape (N,)
+        The nodes left free by ``atoms`` (the others carry FixAtoms).
+
+    Raises
+    ------
+    ValueError
+        For non-finite positions, a table for another number of nodes, a bad box or
+        cutoff, an inner mask of the wrong shape.
+    """
 
     def __init__(self, positions, springs: SpringTable, box, cutoff: float, inner=None):
         positions = finite_points(positions)
@@ -107,6 +136,20 @@ class Network:
 
     def with_stiffness(self, material, rule: str = "k", density: str = "bulk") -> SpringTable:
         """A spring table with Eq. 15 stiffness for ``material``.
+
+        Parameters
+        ----------
+        material : Material
+            Its C sets the stiffness scale (Eq. 15); its D is not stored in the table.
+        rule : {"k", "kL"}
+            One k for all springs, or k_p L_p the same for all springs.
+        density : {"bulk", "body"}
+            Which springs and volume enter Eq. 15 (below).
+
+        Returns
+        -------
+        SpringTable
+            A new table (stiffness in eV/Å^2); this network's ``springs`` are unchanged.
 
         density="bulk": the sum of Eq. 15 runs over the springs whose midpoints lie in
         the bulk region, V is that region's volume.  This gives the bulk the material's
@@ -205,6 +248,34 @@ def random_network(box=(10.0, 10.0, 10.0), min_dist: float = 0.46, cutoff: float
     ``rsa.PAPER_ATTEMPTS``) instead of after ``max_rejections`` consecutive rejections;
     see ``random_points``.  ``pbc=True``: a periodic box (RSA with minimum-image distances,
     springs across the boundary, every node inner); needs cutoff < box / 2 along every axis.
+
+    Parameters
+    ----------
+    box : array_like, shape (3,)
+        Box edge lengths, Å.
+    min_dist : float
+        Smallest node distance of the random sequential addition, Å.
+    cutoff : float
+        Springs join nodes closer than this, Å (> ``min_dist``).
+    seed : int
+        Random seed.
+    max_rejections : int
+        Stop the RSA after this many consecutive rejected candidates.
+    attempts : float, optional
+        Stop the RSA at this time (candidates per unit volume) instead.
+    pbc : bool
+        A periodic box.
+
+    Returns
+    -------
+    Network
+        Nodes in spatial order, springs of stiffness 1, the inner mask.
+
+    Raises
+    ------
+    ValueError
+        For cutoff <= min_dist, a periodic box too small for the cutoff, or a box that
+        holds no spring.
     """
     min_dist, cutoff = float(min_dist), float(cutoff)
     if not (np.isfinite(cutoff) and cutoff > min_dist):
@@ -225,6 +296,25 @@ def cubic_lattice_network(shape=(10, 10, 10), spacing: float = 1.0, pbc: bool = 
     Node (i, j, k) sits at ((i, j, k) + 0.5) * spacing, so the box (shape * spacing) is
     the union of the nodes' Voronoi cells.  cutoff = 1.5 * spacing.  ``pbc=True``: the box
     is periodic, springs cross it and every node has 18 (needs shape >= 4 along every axis).
+
+    Parameters
+    ----------
+    shape : sequence of 3 int
+        Nodes along x, y, z (>= 1; >= 4 with ``pbc``).
+    spacing : float
+        Lattice spacing, Å (> 0).
+    pbc : bool
+        A periodic box.
+
+    Returns
+    -------
+    Network
+        Springs of stiffness 1 (``with_stiffness`` sets them).
+
+    Raises
+    ------
+    ValueError
+        For a bad shape or spacing, or a periodic lattice under 4 nodes along an axis.
     """
     shape = np.asarray(shape, dtype=np.int64).reshape(-1)
     if shape.shape != (3,) or np.any(shape < 1):

@@ -68,7 +68,40 @@ class SpringTable:
     live in a periodic cell and ``shift_p3`` (int8, default zeros) holds each spring's
     integer cell shift S_p, so that its vector is x_b - x_a + S_p . cell
     (``ase_msm.model.geometry``); a free table has ``shift_p3 = None``.  Validated on
-    construction; each violation raises ValueError naming the offending spring.
+    construction; each violation raises ValueError naming the offending spring.  The
+    arrays are stored as read-only copies: ``replace`` and ``with_stiffness`` give new tables.
+
+    Parameters
+    ----------
+    pairs : array_like of int, shape (P, 2)
+        Node indices (a, b) of each spring, a != b, no two springs joining the same nodes
+        (through the same cell shift).
+    stiffness : float or array_like, shape (P,)
+        Spring constants k_p, eV/Å^2, finite and >= 0 (one number: all springs).
+    rest_length : array_like, shape (P,)
+        Rest lengths L0_p, Å, finite and > 0.
+    n_nodes : int, optional
+        Number of nodes (default: the largest index + 1).
+    shifts : array_like of int, shape (P, 3), optional
+        Integer cell shifts S_p of a periodic table (default zeros); None for a free table.
+    periodic : bool
+        True for springs in a periodic cell.
+
+    Attributes
+    ----------
+    pairs_p2 : ndarray of int64, shape (P, 2)
+    stiffness_p : ndarray, shape (P,)
+        eV/Å^2.
+    rest_length_p : ndarray, shape (P,)
+        Å.
+    shift_p3 : ndarray of int8, shape (P, 3), or None
+    n_nodes : int
+
+    Raises
+    ------
+    ValueError
+        For a wrong shape or dtype, an index out of range, a self-spring, a repeated pair,
+        a negative or non-finite stiffness, a rest length <= 0 (naming the spring).
     """
 
     def __init__(self, pairs, stiffness, rest_length, n_nodes: int | None = None, shifts=None,

@@ -125,7 +125,33 @@ def relax(atoms, solver):
 
 @one_blas_thread  # BLAS pinned to one thread around the numba work (ase_msm.base.threads)
 def run_scene(scene, logfile=None, cache=None, overwrite=False):
-    """Run ``scene`` (a spec.Scene); returns the report dict (module docstring)."""
+    """Run ``scene`` (a spec.Scene); returns the report dict (module docstring).
+
+    Parameters
+    ----------
+    scene : Scene
+        A validated scene (``load_scene``, ``scene_from_dict``).
+    logfile : file, optional
+        Where each effect's time is logged as it finishes (None: silent).
+    cache : dict, optional
+        Effects shared between the points of a sweep (``run_sweep`` passes one).
+    overwrite : bool
+        Replace existing output files (else a file that exists is a SceneError).
+
+    Returns
+    -------
+    dict
+        ``effects``, ``times`` and ``cpu_times`` (s), ``metrics`` (by output), ``cached``,
+        ``counts``, ``files``, ``network`` and ``state`` (Python objects: network, springs,
+        atoms, material), as the module docstring describes.
+
+    Raises
+    ------
+    SceneError
+        For outputs the network cannot give (e.g. a periodic file) or files that exist.
+    ConvergenceError, SpringCollapseError
+        From the relaxation.
+    """
     outputs = set(scene.outputs)
     paths = scene_files.paths(scene, overwrite)
     run = Runner(scene, logfile, cache)

@@ -24,7 +24,13 @@ UNIAXIAL_OUTPUTS = ("young", "poisson")
 
 
 class SceneError(ValueError):
-    """A scene file or override that cannot be run; the message names the source and key."""
+    """A scene file or override that cannot be run; the message names the source and key.
+
+    Parameters
+    ----------
+    message : str
+        "<file or source>: <key> = <value>: <what is wrong>".
+    """
 
 
 @dataclass
@@ -86,6 +92,38 @@ class FilesSpec:
 
 @dataclass
 class Scene:
+    """One experiment as data: a network, a material, a stiffness variant, a load, a solver, outputs.
+
+    ``load_scene`` reads one from TOML (the tables below are its sections); ``scene_from_dict``
+    validates a dict; ``run_scene`` runs only the effects its outputs need.  Units are ASE's
+    (Å, eV/Å^3 for the moduli, eV/Å for ``solver.fmax``).
+
+    Attributes
+    ----------
+    name : str
+        Printed in the log and the report.
+    outputs : list of str
+        What to measure, from ``OUTPUTS`` (bulk_stress, hardy_line, hardy_nodes, strain_line,
+        kl_score, young, poisson, spring_forces, trajectory, elastic).
+    network : NetworkSpec
+        ``kind`` "random", "lattice" or "file"; box (Å), min_dist, cutoff (Å), seed,
+        max_rejections; shape, spacing (lattice); path (file); pbc.
+    material : MaterialSpec
+        K (eV/Å^3) and nu, or E (eV/Å^3, > 0) and nu.
+    stiffness : StiffnessSpec
+        ``variant`` from ``VARIANTS``, ``density`` "bulk" or "body" (Eq. 15), tuning ``options``.
+    load : LoadSpec
+        ``kind`` "expand" or "uniaxial", ``strain``, ``borders``.
+    solver : SolverSpec
+        ``name`` "newton", "fire" or "lbfgs", ``fmax`` (eV/Å), ``max_steps``.
+    hardy : HardySpec
+        Probe ``radius`` (in <L>), ``points``, ``axis`` and ``through`` of the line, stress ``component``.
+    files : FilesSpec
+        File ``prefix`` and the ``slab`` thickness (Å) of spring_forces.
+    sweep : dict
+        {"dotted.key": [values]}: a grid of scenes (``run_sweep``).
+    """
+
     name: str = "scene"
     outputs: list = field(default_factory=lambda: ["bulk_stress"])
     network: NetworkSpec = field(default_factory=NetworkSpec)
@@ -265,7 +303,30 @@ def _assign(raw, key, value, source, label=None):
 
 def load_scene(path, sets=(), outputs=None):
     """Read a scene file; apply ``sets`` ("dotted.key=value" strings) and an ``outputs`` list, then
-    validate once (so the order of the sets does not matter)."""
+    validate once (so the order of the sets does not matter).
+
+    Parameters
+    ----------
+    path : str or path-like
+        A TOML scene file.
+    sets : sequence of str
+        Overrides "dotted.key=value" (the value in TOML syntax), as ``ase-msm run --set``.
+    outputs : list of str, optional
+        Replaces the file's outputs.
+
+    Returns
+    -------
+    raw : dict
+        The file's content with the overrides applied (a sweep expands from it).
+    scene : Scene
+        The validated scene.
+
+    Raises
+    ------
+    SceneError
+        For a file that cannot be read or is not TOML, a malformed override, or any
+        invalid key or value (the message names the file and key).
+    """
     path = str(path)
     try:
         with open(path, "rb") as handle:

@@ -20,7 +20,13 @@ SUPPORTED = (FixAtoms, FixCartesian, FixedPlane, FixedLine)
 
 
 class ConvergenceError(RuntimeError):
-    """MSMNewton cannot reach equilibrium: floppy or singular Jacobian, non-finite values, no decrease."""
+    """MSMNewton cannot reach equilibrium: floppy or singular Jacobian, non-finite values, no decrease.
+
+    Parameters
+    ----------
+    message : str
+        The reason, naming the node or the step where it was found.
+    """
 
 
 def _removed_directions(constraint):
@@ -60,6 +66,22 @@ def curvature_scale(atoms) -> float:
     A good ``alpha`` (initial Hessian) for ASE's BFGS and LBFGS: their default 70 is
     several times too soft for stiff networks (K = 100, nu <= 0.25), and LBFGS then
     diverges.
+
+    Parameters
+    ----------
+    atoms : ase.Atoms
+        With an MSMCalculator; its constraints (FixAtoms, FixCartesian, FixedPlane,
+        FixedLine) decide which coordinates count.
+
+    Returns
+    -------
+    float
+        The mean curvature, eV/Å^2.
+
+    Raises
+    ------
+    ValueError
+        When the constraints leave no coordinate free or are not supported.
     """
     calc = atoms.calc
     S_p, L_p = calc.spring_tensions(atoms)
@@ -100,6 +122,37 @@ class MSMNewton(Optimizer):
     it in all its allowed directions, on non-finite forces, when no step lowers the
     forces even at the largest shift, or after ``patience`` steps in a row lost in
     the rounding of the positions (a tolerance below the floor of the forces).
+
+    Parameters
+    ----------
+    atoms : ase.Atoms
+        With an MSMCalculator attached (N nodes).
+    logfile : str, file or None
+        ASE's log: '-' for standard output, None for none.
+    trajectory : str or None
+        ASE trajectory file of the steps.
+    append_trajectory : bool
+        Append to an existing trajectory.
+    maxstep : float, optional
+        Largest node displacement per step, Å (default 0.3 of the mean rest length).
+    max_retries : int
+        How many times the pseudo-transient shift may grow tenfold in one step.
+    max_linear_iterations : int
+        Krylov iterations allowed per linear solve.
+    patience : int
+        Steps in a row lost in the rounding of the positions before ConvergenceError.
+    preconditioner : {"auto", "jacobi", "amg"}
+        The Krylov preconditioner (above).
+    **kwargs
+        Passed on to ``ase.optimize.Optimizer``.
+
+    Raises
+    ------
+    ValueError
+        Without an MSMCalculator, for maxstep not positive, an unknown preconditioner
+        or an unsupported constraint.
+    ConvergenceError
+        From ``run``, as described above.
     """
 
     def __init__(self, atoms, logfile="-", trajectory=None, append_trajectory=False, maxstep=None,

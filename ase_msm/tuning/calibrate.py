@@ -66,7 +66,33 @@ def elastic_tune(network, springs, material, *, xtol: float = 1e-5, moduli=relax
     """(table, ElasticReport): ``springs`` scaled and a D such that the relaxed K and nu of the
     periodic ``network`` are ``material``'s (module docstring).  ``moduli(network, springs,
     D) -> (K, G)``: the relaxed moduli (default: ``relaxed_moduli``).  ValueError if the
-    network is not periodic or no D in the allowed range reaches the material's nu."""
+    network is not periodic or no D in the allowed range reaches the material's nu.
+
+    Parameters
+    ----------
+    network : Network
+        A periodic network.
+    springs : SpringTable
+        Its start table (scaled, not modified).
+    material : Material
+        The K (eV/Å^3) and nu to reach.
+    xtol : float, keyword only
+        Tolerance on D of the root search.
+    moduli : callable, keyword only
+        ``moduli(network, springs, D) -> (K, G)`` in eV/Å^3.
+
+    Returns
+    -------
+    springs : SpringTable
+        ``springs`` with k scaled by ``report.scale`` (eV/Å^2).
+    report : ElasticReport
+        D, scale, the relaxed K, G, nu, the history of (D, nu), seconds.
+
+    Raises
+    ------
+    ValueError
+        For a free network, or when no D in (-0.5, 1) gives the material's nu.
+    """
     if not springs.periodic:
         raise ValueError("elastic-tune needs a periodic network (random_network(..., pbc=True)): "
                          "a free body's relaxed response includes its surface")

@@ -60,7 +60,24 @@ class TuningReport:
 
 
 def kl_const(network, material, density: str = "bulk") -> tuple:
-    """Section 5.1: k_p L_p the same for all springs, scaled by Eq. 15."""
+    """Section 5.1: k_p L_p the same for all springs, scaled by Eq. 15.
+
+    Parameters
+    ----------
+    network : Network
+        The network (its springs' rest lengths are used).
+    material : Material
+        Its C sets the scale of Eq. 15.
+    density : {"bulk", "body"}
+        Which springs and volume enter Eq. 15 (``Network.with_stiffness``).
+
+    Returns
+    -------
+    springs : SpringTable
+        Stiffness k_p = c / L0_p, eV/Å^2.
+    report : TuningReport
+        Its S_kL (Eq. 20), stop reason "closed form".
+    """
     t0 = time.perf_counter()
     springs = network.with_stiffness(material, "kL", density)
     return springs, TuningReport("kL const", [kl_score(network, springs)], stop_reason="closed form",
@@ -169,6 +186,48 @@ def kl_tune(network, springs, material=None, *, D=None, eps=EPS, clamp=CLAMP, ta
     periodic: all springs); without it the bulk modulus drops by ~7 % (docs/tuning.md).
     ``callback(iteration, springs)`` sees each new table; ``logfile``: ASE-style ('-' stdout, None silent, path or file).
     Returns (new SpringTable with the original rest lengths, TuningReport).
+
+    Parameters
+    ----------
+    network : Network
+        Free or periodic; its positions are the pre-strain's reference, its inner nodes balanced.
+    springs : SpringTable
+        The start table (not modified); the clamp is relative to it.
+    material : Material, optional
+        Its D is the kernel's dispersion (or give ``D``; neither: D = 0).
+    D : float, optional, keyword only
+        The dispersion fraction directly.
+    eps : float
+        The uniform pre-strain (rest lengths L / (1 + eps)).
+    clamp : float
+        Each k within (1 +- clamp)^(1 / (1 - |D|)) of its start value.
+    target : float
+        Stop at S_kL below this.
+    min_change : float
+        Stop when no k changes by more than this fraction of its start value (and S_kL
+        stalls).
+    max_iter : int
+        At most this many iterations.
+    keep_modulus : bool
+        Hold the pre-strain's bulk virial stress (Eq. 15's sum) fixed.
+    method : {"cg", "descent"}
+        Conjugate gradients or steepest descent.
+    logfile : str, file or None
+        ASE-style log: '-' standard output, None silent, a path or a file.
+    callback : callable, optional
+        ``callback(iteration, springs)`` after each iteration.
+
+    Returns
+    -------
+    springs : SpringTable
+        The tuned table (stiffness eV/Å^2, the original rest lengths).
+    report : TuningReport
+        S_kL history, stress error, iterations, stop reason, seconds.
+
+    Raises
+    ------
+    ValueError
+        For both ``material`` and ``D``, a material that is not a Material, or a bad option value.
     """
     check_table(network, springs)
     options = Options(eps, clamp, target, min_change, max_iter, keep_modulus, method)
@@ -179,7 +238,19 @@ def kl_tune(network, springs, material=None, *, D=None, eps=EPS, clamp=CLAMP, ta
 
 def probe_nodes(network, radius):
     """Inner nodes whose probe sphere of ``radius`` lies inside the box (periodic: every node, as
-    the probes see the springs' periodic images)."""
+    the probes see the springs' periodic images).
+
+    Parameters
+    ----------
+    network : Network
+    radius : float
+        Probe radius, Å.
+
+    Returns
+    -------
+    ndarray of bool, shape (N,)
+        The nodes that carry a probe.
+    """
     if network.periodic:
         return network.inner.copy()
     return network.inner & inner_mask(network.positions, network.box, radius)
@@ -201,6 +272,38 @@ def ikl_tune(network, springs, material, *, eps=EPS, clamp=CLAMP, target=TARGET,
     the stress (docs/tuning.md).  The clamp is relative to ``springs`` throughout.
     Other arguments as ``kl_tune`` (``max_iter`` there: 1000).  Returns (table, report):
     the histories of the stress and final stages, the first kL-tune in ``report.stages``.
+
+    Parameters
+    ----------
+    network : Network
+    springs : SpringTable
+        The start table (not modified); the clamp is relative to it.
+    material : Material
+        Its D is the kernel's dispersion; sigma0 follows from it and ``eps``.
+    eps, clamp, target, min_change, keep_modulus, method, logfile, callback
+        As ``kl_tune``.
+    max_iter : int
+        Iterations of the stress stage.
+    update : {"gradient", "paper"}
+        The stress stage's update: gradient descent on the combined objective, or Eq. 23.
+    force_weight : float
+        Weight of the force-balance term in the gradient update.
+    radius : float, optional
+        Probe radius, Å (default 1.5 <L>).
+    step : float
+        The step t = step / b of Eq. 23 (``update="paper"``).
+
+    Returns
+    -------
+    springs : SpringTable
+        The tuned table (eV/Å^2).
+    report : TuningReport
+        The stress and final stages; the first kL-tune in ``report.stages``.
+
+    Raises
+    ------
+    ValueError
+        For a bad option value, or when no node carries a whole probe.
     """
     if update not in UPDATES:
         raise ValueError(f"update={update!r}; choose one of {UPDATES}")
@@ -250,6 +353,18 @@ def variants(network, material, logfile=None) -> dict:
 
     k and kL const from Eq. 15 (``Network.with_stiffness``, bulk density); both tunings
     start from kL const with the paper's defaults.
+
+    Parameters
+    ----------
+    network : Network
+    material : Material
+    logfile : str, file or None
+        The tunings' log (ASE-style).
+
+    Returns
+    -------
+    dict
+        {"k const", "kL const", "kL-tune", "ikL-tune": (SpringTable, TuningReport)}.
     """
     t0 = time.perf_counter()
     k_const = network.with_stiffness(material, "k")
