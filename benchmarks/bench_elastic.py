@@ -11,13 +11,12 @@ asymmetry; K / K_set (Hill) affine and relaxed at nu = 0.25 (K0) and 0.4, and th
 (k const, Eq. 15 over the cell).
 """
 import os
-import sys
 import time
 
 import numpy as np
 from ase import Atoms
 from ase.optimize import FIRE
-from bench_kernel import machine
+from common import argument_parser, machine
 from scipy.spatial import cKDTree
 
 from ase_msm import Material, MSMCalculator
@@ -54,7 +53,9 @@ def timed(function, repeat=1):
 def main():
     from matscipy.elasticity import fit_elastic_constants
 
-    quick = "--quick" in sys.argv
+    options = argument_parser(__doc__)
+    options.add_argument("--quick", action="store_true", help="the 3^3 box only")
+    quick = options.parse_args().quick
     threads = {k: os.environ.get(k, "unset") for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "NUMBA_NUM_THREADS")}
     print(f"machine: {machine()}; threads: {threads}")
     print(f"{'side':>5} {'nodes':>6} {'springs':>8} {'ours cpu s':>10} {'matscipy':>8} {'ratio':>6} "

@@ -2,10 +2,8 @@
 
 Run: python benchmarks/bench_hardy.py   (best of N; the machine's other load makes single runs noisy)
 """
-import time
-
 import numpy as np
-from bench_kernel import best_ms, machine
+from common import argument_parser, best_ms, best_s, machine
 
 from ase_msm import Material, MSMCalculator, random_network
 from ase_msm.analysis.hardy import node_probes
@@ -13,16 +11,8 @@ from ase_msm.kernel.forces import spring_virials
 from ase_msm.scenes import expand
 
 
-def best_s(function, repeat=5):
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        result = function()
-        times.append(time.perf_counter() - t)
-    return min(times), result
-
-
 def main():
+    argument_parser(__doc__).parse_args()
     print(f"machine: {machine()}")
     network = random_network(seed=1)
     material = Material(K=100.0, nu=0.3)

@@ -9,7 +9,6 @@ the free coordinates; for D != 0 the largest real part).
 Run: python benchmarks/bench_md.py [--quick]
 """
 import os
-import sys
 import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -19,7 +18,7 @@ from ase import units  # noqa: E402
 from ase.md.verlet import VelocityVerlet  # noqa: E402
 from ase.optimize import BFGS, FIRE, LBFGS  # noqa: E402
 from ase.optimize.ode import ODE12r  # noqa: E402
-from bench_kernel import machine  # noqa: E402
+from common import argument_parser, machine  # noqa: E402
 from scipy.sparse.linalg import eigs  # noqa: E402
 
 from ase_msm import Material, MSMCalculator, random_network  # noqa: E402
@@ -94,4 +93,6 @@ def main(quick=False):
 
 
 if __name__ == "__main__":
-    main(quick="--quick" in sys.argv)
+    options = argument_parser(__doc__)
+    options.add_argument("--quick", action="store_true", help="20 fs, two time steps, a 4^3 box for the optimizers")
+    main(quick=options.parse_args().quick)

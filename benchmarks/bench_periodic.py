@@ -16,12 +16,12 @@ Best of --repeat.
 Run: python benchmarks/bench_periodic.py [--repeat 7]
 Threads: OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 NUMBA_NUM_THREADS=1 (set here).
 """
-import argparse
 import os
 import time
 
-for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "NUMBA_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_name, "1")
+from common import THREAD_VARIABLES, argument_parser, pin_threads  # noqa: E402
+
+pin_threads(THREAD_VARIABLES + ("MKL_NUM_THREADS",))
 
 import numpy as np  # noqa: E402
 from matscipy.neighbours import neighbour_list  # noqa: E402
@@ -89,7 +89,7 @@ def _free_and_periodic(repeat):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argument_parser(__doc__)
     parser.add_argument("--repeat", type=int, default=7)
     args = parser.parse_args()
     box = np.full(3, 10.0)

@@ -9,7 +9,6 @@ Run: python benchmarks/bench_relax.py [--quick]   (prints tables; LAMMPS rows ne
 `lammps` package, see lammps_setup.py, and are skipped with a message otherwise)
 """
 import os
-import sys
 import time
 import warnings
 
@@ -20,7 +19,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 from ase.optimize import FIRE, LBFGS  # noqa: E402
 from ase.optimize.ode import ODE12r  # noqa: E402
-from bench_kernel import machine  # noqa: E402
+from common import argument_parser, machine  # noqa: E402
 from lammps_setup import open_lammps  # noqa: E402
 
 from ase_msm import Material, MSMCalculator, random_network  # noqa: E402
@@ -158,7 +157,9 @@ def asymmetry_table(network):
 
 
 def main():
-    quick = "--quick" in sys.argv
+    options = argument_parser(__doc__)
+    options.add_argument("--quick", action="store_true", help="fewer tolerances, smaller reference")
+    quick = options.parse_args().quick
     print(f"machine: {machine()}; OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}")
     network = random_network(seed=1)
     print(f"paper cube: {network}, {int(network.inner.sum())} free (inner) nodes")

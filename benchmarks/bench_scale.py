@@ -18,8 +18,9 @@ import subprocess
 import sys
 import time
 
-for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "NUMBA_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_name, "1")
+from common import THREAD_VARIABLES, argument_parser, pin_threads  # noqa: E402
+
+pin_threads(THREAD_VARIABLES + ("MKL_NUM_THREADS",))
 
 import numpy as np  # noqa: E402
 
@@ -144,7 +145,7 @@ def table(rows):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argument_parser(__doc__)
     parser.add_argument("--max-springs", type=float, default=2e6, help="skip boxes expected to exceed this")
     parser.add_argument("--boxes", type=float, nargs="+", default=BOXES)
     parser.add_argument("--preconditioner", default="auto", choices=("auto", "jacobi", "amg"))
@@ -156,7 +157,7 @@ def main(argv=None):
         one = hardy_one(args.child) if args.hardy else run_one(args.child, args.preconditioner, args.fmax_rel)
         print(json.dumps(one))
         return
-    from bench_kernel import machine
+    from common import machine
     task = ("Hardy probes at every node" if args.hardy else
             f"preconditioner {args.preconditioner}, MSMNewton to max|F| < {args.fmax_rel:g} F_s")
     print(f"machine: {machine()}; threads: OPENBLAS/OMP/NUMBA = 1; {task}")

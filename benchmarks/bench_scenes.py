@@ -12,8 +12,7 @@ Run: OPENBLAS_NUM_THREADS=1 python benchmarks/bench_scenes.py
 import os
 
 import numpy as np
-from bench_hardy import best_s
-from bench_kernel import machine
+from common import argument_parser, best_s, machine
 
 from ase_msm import Material, MSMCalculator, random_network
 from ase_msm.analysis.hardy import HardyProbes, default_radius
@@ -31,6 +30,7 @@ LINE = HARDY_LINE + ("bonds line", "line strain scaled", "line strain")
 
 
 def main():
+    argument_parser(__doc__).parse_args()
     print(f"machine: {machine()}")
     print("threads: " + " ".join(f"{k}={os.environ.get(k, 'unset')}" for k in
                                  ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "NUMBA_NUM_THREADS")))

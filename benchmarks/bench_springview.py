@@ -6,7 +6,7 @@ Run: python benchmarks/bench_springview.py   (best of 3; writes into a temporary
 import os
 import tempfile
 
-from bench_kernel import best_ms, machine
+from common import argument_parser, best_ms, machine
 
 from ase_msm import Material, random_network
 from ase_msm import springexport as se
@@ -15,6 +15,7 @@ from ase_msm.scenes import uniaxial_atoms
 
 
 def main():
+    argument_parser(__doc__).parse_args()
     print(f"machine: {machine()}; threads: OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
     network = random_network(seed=1)
     material = Material.from_E_nu(150.0, 0.0)

@@ -9,7 +9,6 @@ writable positions share it).
 
 Run: python benchmarks/bench_startup.py [--repeat 3]
 """
-import argparse
 import json
 import os
 import subprocess
@@ -17,7 +16,7 @@ import sys
 import tempfile
 import time
 
-from bench_kernel import machine
+from common import argument_parser, machine
 
 CHILD = r"""
 import json, time
@@ -62,7 +61,7 @@ def child(cache_dir):
 
 
 def main():
-    parser = argparse.ArgumentParser()
+    parser = argument_parser(__doc__)
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
     print(f"machine: {machine()}; OPENBLAS_NUM_THREADS=1; best of {args.repeat} fresh processes each")

@@ -6,13 +6,12 @@ OPENBLAS_NUM_THREADS set (the point is the default pool):
 
     python benchmarks/bench_threads.py [--repeat 3]
 """
-import argparse
 import os
 import time
 import warnings
 
 from ase.optimize import FIRE
-from bench_kernel import machine
+from common import argument_parser, machine
 from threadpoolctl import threadpool_info, threadpool_limits
 
 from ase_msm import Material, MSMCalculator, random_network
@@ -33,7 +32,7 @@ def relax(network, springs, material, optimizer, fmax):
 
 
 def main():
-    parser = argparse.ArgumentParser()
+    parser = argument_parser(__doc__)
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
     blas = [(pool["internal_api"], pool["num_threads"]) for pool in threadpool_info() if pool["user_api"] == "blas"]

@@ -9,14 +9,13 @@ which is what every frame held before todict() was made small.
 Run: python benchmarks/bench_trajectory.py [--full]
 """
 import os
-import sys
 import tempfile
 import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from ase.optimize import FIRE  # noqa: E402
-from bench_kernel import machine  # noqa: E402
+from common import argument_parser, machine  # noqa: E402
 
 from ase_msm import Material, MSMCalculator, random_network  # noqa: E402
 
@@ -50,7 +49,9 @@ def run(full, trajectory, fmax=1e-6, steps=100_000, repeats=1):
 
 
 def main():
-    full = "--full" in sys.argv
+    options = argument_parser(__doc__)
+    options.add_argument("--full", action="store_true", help="todict() with the spring table (the old frames)")
+    full = options.parse_args().full
     print(machine(), "| todict:", "with the spring table (old)" if full else "small (new)")
     print("| run | time | trajectory size | FIRE steps |\n|---|---|---|---|")
     elapsed, size, steps = run(full, True)

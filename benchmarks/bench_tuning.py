@@ -6,12 +6,11 @@ Run: python benchmarks/bench_tuning.py [--relax] [--updates] [--seed 1] [--repea
              Hardy sigma_22 at the node probes, scaled vs relaxed (Delta_r) and vs theory (Delta_t)
   --updates  ikL-tune stress stage: gradient (force weights) vs the paper's Eq. 23 (steps)
 """
-import argparse
 import time
 
 import numpy as np
 from ase.optimize import FIRE
-from bench_kernel import machine
+from common import argument_parser, machine
 
 from ase_msm import Material, MSMCalculator, random_network, tuning
 from ase_msm.analysis.hardy import HardyProbes, bond_matrix, default_radius
@@ -106,7 +105,7 @@ def updates(network):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argument_parser(__doc__)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--relax", action="store_true")

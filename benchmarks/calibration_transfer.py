@@ -9,14 +9,13 @@ nu of both blocks: what is left after the calibration is the surface's share.
 
 Run: OPENBLAS_NUM_THREADS=1 python benchmarks/calibration_transfer.py [--seeds 1 2 3]
 """
-import argparse
 import os
 import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from bench_kernel import machine  # noqa: E402
+from common import argument_parser, machine  # noqa: E402
 from network_delivers import NUS  # noqa: E402
 
 from ase_msm import Material, random_network  # noqa: E402
@@ -43,7 +42,7 @@ def block_response(network, springs, material, D):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argument_parser(__doc__)
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     parser.add_argument("--side", type=float, default=7.0, help="the periodic calibration cell")
     args = parser.parse_args()

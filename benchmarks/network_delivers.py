@@ -12,7 +12,6 @@ Run: OPENBLAS_NUM_THREADS=1 python benchmarks/network_delivers.py [--side 7] [--
      [--cutoffs 0.78 0.885 0.985] [--variants ...] [--elastic] [--csv rows.csv] [--plot fig.png]
      [--markdown]; or --from-csv a.csv b.csv to tabulate and plot earlier rows
 """
-import argparse
 import csv
 import os
 import time
@@ -20,7 +19,7 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from bench_kernel import machine  # noqa: E402
+from common import argument_parser, machine  # noqa: E402
 
 from ase_msm import Material, MSMCalculator, random_network  # noqa: E402
 from ase_msm.analysis.elastic import elastic_tensor, moduli  # noqa: E402
@@ -147,7 +146,7 @@ def plot(all_rows, path):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argument_parser(__doc__)
     parser.add_argument("--side", type=float, default=7.0)
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     parser.add_argument("--cutoffs", type=float, nargs="+", default=[0.78, 0.885, 0.985])

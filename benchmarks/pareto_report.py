@@ -5,7 +5,7 @@ and, in plain words, the cheapest setting that reaches each accuracy.
 
 Run: python benchmarks/pareto_report.py SAMPLES.jsonl [SAMPLES2.jsonl ...]
 """
-import sys
+from common import argument_parser
 
 from ase_msm.cli.tables import format_table
 from ase_msm.model.network import random_network
@@ -49,4 +49,6 @@ def main(paths):
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    options = argument_parser(__doc__)
+    options.add_argument("samples", nargs="+", metavar="SAMPLES.jsonl", help="files of ase-msm pareto --samples")
+    main(options.parse_args().samples)

@@ -22,7 +22,6 @@ then MSMNewton to the max|F| LAMMPS reached; best of ``--relax-repeat``.
 
 Run: python benchmarks/peers.py [--sides 10 20 30] [--repeat 7] [--relax-repeat 3] [--threads] [--no-relax]
 """
-import argparse
 import os
 import time
 import warnings
@@ -31,7 +30,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # every method single-thread
 
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
-from bench_kernel import machine  # noqa: E402
+from common import argument_parser, machine  # noqa: E402
 from lammps_setup import open_lammps  # noqa: E402
 
 from ase_msm import Material, MSMCalculator, random_network  # noqa: E402
@@ -150,7 +149,7 @@ class Body:
 
 
 def main():
-    parser = argparse.ArgumentParser()
+    parser = argument_parser(__doc__)
     parser.add_argument("--sides", nargs="+", type=int, default=[10, 20, 30])
     parser.add_argument("--repeat", type=int, default=7)
     parser.add_argument("--relax-repeat", type=int, default=3)

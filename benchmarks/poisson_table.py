@@ -6,10 +6,8 @@ nu and seed; nu is measured from the lateral strain in the block's middle third
 
 Run: OPENBLAS_NUM_THREADS=1 python benchmarks/poisson_table.py [variant]
 """
-import sys
-
 import numpy as np
-from bench_kernel import machine
+from common import argument_parser, machine
 
 from ase_msm.scenes import run_sweep, scene_from_dict
 from ase_msm.scenes.paper import block
@@ -36,4 +34,6 @@ def main(variant="kL const"):
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:])
+    options = argument_parser(__doc__)
+    options.add_argument("variant", nargs="?", default="kL const", help="the tuning variant (default: kL const)")
+    main(options.parse_args().variant)

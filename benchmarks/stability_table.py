@@ -19,13 +19,12 @@ again after FIRE to 1e-3 max|f0| and says so.  Tables:
            relaxed state against the untranslated run, and the force floor at rest.
 cond1 is guards.condition_estimate (LU-based, 1-norm) of the constrained Jacobian at the result.
 """
-import argparse
 import time
 
 import numpy as np
 from ase.constraints import FixAtoms
 from ase.optimize import FIRE
-from bench_kernel import machine
+from common import argument_parser, machine
 
 from ase_msm import Material, MSMCalculator, Network, random_network
 from ase_msm.scenes import expand, uniaxial_atoms, uniform_expansion_theory
@@ -202,7 +201,7 @@ def shift_table(network):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argument_parser(__doc__)
     parser.add_argument("--box", type=float, default=10.0)
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args()

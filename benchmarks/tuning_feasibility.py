@@ -9,10 +9,10 @@ optimum, S_kL there and what kL-tune reaches with the same box.  A is built expl
 
     PYTHONPATH=. python benchmarks/tuning_feasibility.py [--box 5] [--nu 0.25 0.4 0.45] [--boxes 0.5,1.5 default]
 """
-import argparse
 
 import numpy as np
 import scipy.sparse as sp
+from common import argument_parser
 from scipy.optimize import linprog
 
 from ase_msm import Material, random_network, tuning
@@ -55,7 +55,7 @@ def feasibility(network, material, lo, hi):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argument_parser(__doc__)
     parser.add_argument("--box", type=float, default=5.0)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--nu", type=float, nargs="+", default=[0.25, 0.4, 0.45])
