@@ -171,7 +171,26 @@ class Network:
         """Write the network to ``path`` (.npz, no pickle), atomically.  ``D``: a dispersion
         to store with it, which ``ase.io.read`` gives the attached calculator.  ``springs``:
         the table to store instead of ``self.springs`` (e.g. from ``with_stiffness`` or
-        tuning; same number of nodes); ``Network.load`` then gives it as ``.springs``."""
+        tuning; same number of nodes); ``Network.load`` then gives it as ``.springs``.
+
+        Parameters
+        ----------
+        path : str or path-like
+            The file (.npz); written under a temporary name, then renamed.
+        overwrite : bool
+            Replace an existing file (else FileExistsError).
+        D : float, optional
+            A dispersion fraction in (-0.5, 1) to store.
+        springs : SpringTable, optional
+            The table to store (default ``self.springs``).
+
+        Raises
+        ------
+        FileExistsError
+            When ``path`` exists and ``overwrite`` is false.
+        ValueError
+            For a D outside (-0.5, 1) or a table for another number of nodes.
+        """
         springs = self.springs if springs is None else springs
         if not isinstance(springs, SpringTable) or springs.n_nodes != len(self):
             raise ValueError(f"springs must be a SpringTable for the network's {len(self)} nodes, got {springs!r}")
@@ -186,7 +205,24 @@ class Network:
     @classmethod
     def load(cls, path) -> "Network":
         """Read a network written by ``save``; refuses pickles and foreign files.  A file with
-        ``shifts`` is a periodic network, one without (all files before periodic networks) a free one."""
+        ``shifts`` is a periodic network, one without (all files before periodic networks) a free one.
+
+        Parameters
+        ----------
+        path : str or path-like
+            A file written by ``save``.
+
+        Returns
+        -------
+        Network
+            With the stored spring table as ``springs``.
+
+        Raises
+        ------
+        ValueError
+            For a file that is not an .npz archive, has another format tag, or lacks arrays
+            (the message names the file).
+        """
         if os.path.isfile(path) and not zipfile.is_zipfile(path):
             raise ValueError(f"{path} is not a readable ase_msm network file: not an .npz archive "
                              "(trajectories and other ASE files are read with ase.io.read)")

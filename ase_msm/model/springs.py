@@ -195,6 +195,27 @@ class SpringTable:
         ``rule="k"``: one k for all springs; ``rule="kL"``: k_p L_p constant.
         The sum runs over the springs ``select_p`` (a bool mask, default all) that
         fill the volume ``volume``; see ``Network.with_stiffness`` for the choice.
+
+        Parameters
+        ----------
+        material : Material
+            Its C (eV/Å^3) sets the scale.
+        rule : {"k", "kL"}
+        volume : float
+            The volume V of Eq. 15, Å^3 (finite, > 0).
+        select_p : array_like of bool, shape (P,), optional
+            The springs of the sum (default all).
+
+        Returns
+        -------
+        SpringTable
+            A new table, stiffness in eV/Å^2, the same pairs and rest lengths.
+
+        Raises
+        ------
+        ValueError
+            For an unknown rule, a volume that is not finite and positive, or a selection
+            without springs.
         """
         if rule not in RULES:
             raise ValueError(f"rule={rule!r}; choose one of {RULES}")
