@@ -68,7 +68,40 @@ class SpringTable:
     live in a periodic cell and ``shift_p3`` (int8, default zeros) holds each spring's
     integer cell shift S_p, so that its vector is x_b - x_a + S_p . cell
     (``ase_msm.model.geometry``); a free table has ``shift_p3 = None``.  Validated on
-    construction; each violation raises ValueError naming the offending spring.
+    construction; each violation raises ValueError naming the offending spring.  The
+    arrays are stored as read-only copies: ``replace`` and ``with_stiffness`` give new tables.
+
+    Parameters
+    ----------
+    pairs : array_like of int, shape (P, 2)
+        Node indices (a, b) of each spring, a != b, no two springs joining the same nodes
+        (through the same cell shift).
+    stiffness : float or array_like, shape (P,)
+        Spring constants k_p, eV/Å^2, finite and >= 0 (one number: all springs).
+    rest_length : array_like, shape (P,)
+        Rest lengths L0_p, Å, finite and > 0.
+    n_nodes : int, optional
+        Number of nodes (default: the largest index + 1).
+    shifts : array_like of int, shape (P, 3), optional
+        Integer cell shifts S_p of a periodic table (default zeros); None for a free table.
+    periodic : bool
+        True for springs in a periodic cell.
+
+    Attributes
+    ----------
+    pairs_p2 : ndarray of int64, shape (P, 2)
+    stiffness_p : ndarray, shape (P,)
+        eV/Å^2.
+    rest_length_p : ndarray, shape (P,)
+        Å.
+    shift_p3 : ndarray of int8, shape (P, 3), or None
+    n_nodes : int
+
+    Raises
+    ------
+    ValueError
+        For a wrong shape or dtype, an index out of range, a self-spring, a repeated pair,
+        a negative or non-finite stiffness, a rest length <= 0 (naming the spring).
     """
 
     def __init__(self, pairs, stiffness, rest_length, n_nodes: int | None = None, shifts=None,
@@ -162,6 +195,27 @@ class SpringTable:
         ``rule="k"``: one k for all springs; ``rule="kL"``: k_p L_p constant.
         The sum runs over the springs ``select_p`` (a bool mask, default all) that
         fill the volume ``volume``; see ``Network.with_stiffness`` for the choice.
+
+        Parameters
+        ----------
+        material : Material
+            Its C (eV/Å^3) sets the scale.
+        rule : {"k", "kL"}
+        volume : float
+            The volume V of Eq. 15, Å^3 (finite, > 0).
+        select_p : array_like of bool, shape (P,), optional
+            The springs of the sum (default all).
+
+        Returns
+        -------
+        SpringTable
+            A new table, stiffness in eV/Å^2, the same pairs and rest lengths.
+
+        Raises
+        ------
+        ValueError
+            For an unknown rule, a volume that is not finite and positive, or a selection
+            without springs.
         """
         if rule not in RULES:
             raise ValueError(f"rule={rule!r}; choose one of {RULES}")
