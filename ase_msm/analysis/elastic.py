@@ -19,29 +19,39 @@ not be symmetric.
     affine:   B_aff[:, J] = delta W(eps_J d_p) / V - sigma tr(eps_J)
     relaxed:  H u_J = delta f(eps_J d_p),   B_rel[:, J] = B_aff[:, J] + delta W(u_b - u_a) / V
 
-H = -df/dx is non-symmetric for D != 0; it is solved as a general system (``krylov``'s
-BiCGSTAB, CG for D = 0; sparse LU for small bodies).  Its null space in a periodic body is the rigid
+H = -df/dx is non-symmetric for D != 0; it is solved by the package's solve policy
+(``ase_msm.static.policy``: sparse LU for small bodies, else ``krylov``'s BiCGSTAB, CG for
+D = 0, with the LU as fallback).  Its null space in a periodic body is the rigid
 translations (of H and of H^T: the forces are pairwise opposite, so sum_n delta f_n = 0), so
-one node is pinned and its three equations, implied by the others, are dropped.  The relaxed
+the best-connected node is pinned and its three equations, implied by the others, are dropped.
+A node whose own block H_nn vanishes along some direction (an isolated node, a dangling one
+held by one or two unstressed springs) carries no force along it: those directions are held
+out of the solve (they change neither the forces nor the virial), so every solver gives
+the same tensor.  An unstable tensor (the symmetric part of C not positive definite: Born)
+is returned with ``stable = False`` and an ``UnstableTensorWarning``.  The relaxed
 tensor needs the reference in equilibrium (zero forces); the affine one does not.  For D = 0
 (forces conservative) B_aff and B_rel are symmetric at a stress-free reference; for D != 0
 they need not be (docs/elastic.md gives what was measured).
 """
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse.linalg as spla
 from ase.constraints import FixAtoms
 
 from ..kernel.calculator import msm_calculator
 from ..kernel.forces import VOIGT_I, VOIGT_J, KernelPass
 from ..kernel.jacobian import Linearisation
-from ..static.krylov import SingularBlockError, solve_newton_system
+from ..static.policy import SOLVERS, check_solver, solve_system  # noqa: F401  (SOLVERS: the choices)
 
-# "auto": sparse LU up to this many nodes, Krylov beyond.  Measured (benchmarks/bench_elastic.py, one
-# thread, time of the whole tensor): LU / Krylov = 1.3-2 at 140 nodes, 2.5-4.6 at 520, 4-12 at 1250.
+# "auto": sparse LU up to this many nodes, Krylov beyond (and LU as its fallback, ``policy``).  Measured
+# (benchmarks/bench_elastic.py, one thread, time of the whole tensor): LU / Krylov = 1.3-2 at 140 nodes,
+# 2.5-4.6 at 520, 4-12 at 1250.
 DIRECT_MAX_NODES = 100
-SOLVERS = ("auto", "direct", "krylov")
+
+
+class UnstableTensorWarning(RuntimeWarning):
+    """An elastic tensor whose symmetric part is not positive definite: a mechanically unstable network."""
 
 
 def voigt_strain(J: int) -> np.ndarray:
@@ -100,10 +110,21 @@ class ElasticTensor:
     stress: np.ndarray
     volume: float
     D: float
+    solver: str = "none"  # which solver answered the relaxation ("direct", "iterative"; "none": affine only)
 
     @property
     def C(self) -> np.ndarray:
         return self.affine if self.relaxed is None else self.relaxed
+
+    @property
+    def min_eigenvalue(self) -> float:
+        """The smallest eigenvalue of the symmetric part of C (eV/Å^3)."""
+        return float(np.linalg.eigvalsh(0.5 * (self.C + self.C.T))[0])
+
+    @property
+    def stable(self) -> bool:
+        """Born's criterion: the symmetric part of C is positive definite."""
+        return self.min_eigenvalue > 0
 
     @property
     def moduli(self) -> dict:
@@ -117,7 +138,8 @@ class ElasticTensor:
     def todict(self) -> dict:
         """Plain lists and floats (JSON): both tensors and their moduli."""
         out = dict(D=self.D, volume=self.volume, stress=self.stress.tolist(), affine=self.affine.tolist(),
-                   affine_moduli=moduli(self.affine))
+                   affine_moduli=moduli(self.affine), stable=self.stable, min_eigenvalue=self.min_eigenvalue,
+                   solver=self.solver)
         if self.relaxed is not None:
             out.update(relaxed=self.relaxed.tolist(), relaxed_moduli=moduli(self.relaxed))
         return out
@@ -138,38 +160,32 @@ def _check_atoms(atoms):
     return calc, cell
 
 
+def held_projectors(lin, nodes_f):
+    """Per-node projectors onto the directions the node's own block H_nn acts on (the symmetric
+    part's eigenvalues above 1e-10 of the largest block's): an isolated node gets 0, a node held
+    by one unstressed spring the projector on that spring."""
+    B_f33 = lin.block_diagonal()[nodes_f]
+    w_f3, V_f33 = np.linalg.eigh(0.5 * (B_f33 + np.swapaxes(B_f33, 1, 2)))
+    scale = max(float(np.abs(w_f3).max()), 1e-300) if w_f3.size else 1.0
+    keep_f3 = np.abs(w_f3) > 1e-10 * scale
+    return np.einsum("fik,fk,fjk->fij", V_f33, keep_f3.astype(float), V_f33)
+
+
 def _relax(lin, df_jn3, solver, rtol):
-    """Solve H u_j = df_j on every node but node 0 (pinned), for each right-hand side j."""
+    """Solve H u_j = df_j on every node but the pinned one (the best connected), for each right-hand side j;
+    returns (u_jn3, the solver that answered)."""
     n = lin.n_nodes
     u_jn3 = np.zeros_like(df_jn3)
     if n < 2:
-        return u_jn3
-    if solver == "auto":
-        solver = "direct" if n <= DIRECT_MAX_NODES else "krylov"
-    b_jm = df_jn3[:, 1:].reshape(len(df_jn3), -1)
-    if solver == "direct":
-        A = lin.hessian()[3:, 3:].tocsc()
-        symmetric = dict(options=dict(SymmetricMode=True), diag_pivot_thresh=0.01) if lin.D == 0.0 else {}
-        try:  # minimum degree on A^T + A: less fill than COLAMD for these near-symmetric patterns
-            x_mj = spla.splu(A, permc_spec="MMD_AT_PLUS_A", **symmetric).solve(np.ascontiguousarray(b_jm.T))
-        except RuntimeError as error:  # "Factor is exactly singular"
-            raise ValueError(f"the Jacobian is singular ({error}): the network has floppy modes") from None
-        residual = np.linalg.norm(A @ x_mj - b_jm.T, axis=0) / np.maximum(np.linalg.norm(b_jm, axis=1), 1e-300)
-        u_jn3[:, 1:] = x_mj.T.reshape(len(df_jn3), n - 1, 3)
-    else:
-        free_f, P_f33 = np.arange(1, n), np.tile(np.eye(3), (n - 1, 1, 1))
-        residual = np.zeros(len(df_jn3))
-        for j, b_f3 in enumerate(df_jn3[:, 1:]):
-            if np.any(b_f3):
-                try:
-                    u_jn3[j, 1:], _, residual[j], _ = solve_newton_system(lin, free_f, P_f33, b_f3, rtol, 20 * n)
-                except SingularBlockError as error:
-                    raise ValueError(f"{error}: the network has floppy modes") from None
-    bad = ~(np.isfinite(residual) & (residual <= max(1e3 * rtol, 1e-8)))
-    if bad.any() or not np.all(np.isfinite(u_jn3)):
-        raise ValueError(f"the relaxation of strain {int(np.argmax(bad))} reached relative residual "
-                         f"{float(np.max(residual)):.3g}: the Jacobian is (nearly) singular; floppy nodes?")
-    return u_jn3
+        return u_jn3, "none"
+    pinned = int(np.argmax(np.bincount(np.concatenate([lin.a_p, lin.b_p]), minlength=n)))
+    free_f = np.delete(np.arange(n), pinned)
+    P_f33 = held_projectors(lin, free_f)
+    b_jf3 = np.einsum("fij,kfj->kfi", P_f33, df_jn3[:, free_f])
+    x_jf3, answer = solve_system(lin, free_f, P_f33, b_jf3, rtol, solver, direct_first=n <= DIRECT_MAX_NODES,
+                                 max_residual=max(1e3 * rtol, 1e-8), what="the Jacobian of the relaxation")
+    u_jn3[:, free_f] = x_jf3
+    return u_jn3, answer.solver
 
 
 def elastic_tensor(atoms, relaxed: bool = True, fmax: float | None = None, solver: str = "auto",
@@ -178,21 +194,23 @@ def elastic_tensor(atoms, relaxed: bool = True, fmax: float | None = None, solve
 
     ``relaxed``: also the relaxed tensor (the nodes' non-affine relaxation, solved on the
     analytic Jacobian; needs the reference in equilibrium: max |f_n| <= ``fmax``, default
-    1e-6 mean(k_p L0_p)).  ``solver``: "direct" (sparse LU of H, exact), "krylov" (CG for
-    D = 0, else BiCGSTAB, block Jacobi, to the relative residual ``rtol``), "auto" (direct up
-    to DIRECT_MAX_NODES nodes).  Constraints are refused (every node moves).  See the module docstring for
+    1e-6 mean(k_p L0_p)).  ``solver``: "direct" (sparse LU of H, exact), "iterative" (CG for
+    D = 0, else BiCGSTAB, block Jacobi, to the relative residual ``rtol``; "krylov" is an
+    alias), "auto" (direct up to DIRECT_MAX_NODES nodes, else iterative with the direct one as
+    fallback: ``ase_msm.static.policy``); a failure is a ``policy.SolveError`` naming its
+    reason.  Constraints are refused (every node moves).  An unstable result (``stable``
+    False) warns with ``UnstableTensorWarning``.  See the module docstring for
     the definition (d sigma / d e, engineering shear strain; the Birch coefficients when
     the reference is stressed).
     """
-    if solver not in SOLVERS:
-        raise ValueError(f"solver={solver!r}; choose one of {SOLVERS}")
+    solver = check_solver(solver)
     calc, cell = _check_atoms(atoms)
     last: KernelPass = calc.kernel_pass(atoms, springs=True)  # with S_p and L_p
     arrays, volume = calc.arrays, abs(float(np.linalg.det(cell)))
     lin = Linearisation(last.positions, arrays, last.S_p, last.L_p, cell=cell)
     d_p3 = arrays.spring_vectors(last.positions, cell)
     stress_6 = last.virial / volume
-    affine, relaxed_66 = np.empty((6, 6)), None
+    affine, relaxed_66, answered = np.empty((6, 6)), None, "none"
     df_jn3 = np.empty((6, arrays.n_nodes, 3))
     for J in range(6):
         eps_33 = voigt_strain(J)
@@ -205,11 +223,17 @@ def elastic_tensor(atoms, relaxed: bool = True, fmax: float | None = None, solve
             raise ValueError(f"the largest force is {f_max:.3g} eV/Å > fmax={fmax:.3g}: the relaxed tensor needs the "
                              "reference in equilibrium; relax it first (MSMNewton) or ask for the affine tensor alone "
                              "(relaxed=False; ase-msm elastic --affine)")
-        u_jn3 = _relax(lin, df_jn3, solver, rtol)
+        u_jn3, answered = _relax(lin, df_jn3, solver, rtol)
         relaxed_66 = affine.copy()
         for J in range(6):
             relaxed_66[:, J] += lin.spring_response(u_jn3[J][lin.b_p] - u_jn3[J][lin.a_p])[2] / volume
-    return ElasticTensor(affine, relaxed_66, stress_6, volume, arrays.D)
+    result = ElasticTensor(affine, relaxed_66, stress_6, volume, arrays.D, answered)
+    if not result.stable:
+        warnings.warn(f"the {'relaxed' if relaxed else 'affine'} elastic tensor is not positive definite (smallest "
+                      f"eigenvalue of its symmetric part {result.min_eigenvalue:.4g} eV/Å^3): the network is "
+                      "mechanically unstable (Born), its moduli describe no stable solid", UnstableTensorWarning,
+                      stacklevel=2)
+    return result
 
 
 def strain_differences(atoms, relax: bool, h: float = 1e-5, fmax: float = 1e-11) -> np.ndarray:

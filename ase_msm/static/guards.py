@@ -23,7 +23,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..model.geometry import nearest_shifts, spring_vectors
-from .newton import allowed_projectors
+from .constraints import allowed_projectors
 
 
 def _now(springs, positions_n3, cell):

@@ -8,50 +8,38 @@ near the solution), and the step is backtracked until the constrained force norm
 decreases (there is no energy to line-search on when D != 0).  See docs/solvers.md.
 """
 import numpy as np
-from ase.constraints import FixAtoms, FixCartesian, FixedLine, FixedPlane
 from ase.optimize.optimize import Optimizer
 
 from ..kernel.calculator import MSMCalculator, SpringCollapseError
 from ..kernel.jacobian import Linearisation
-from .krylov import PRECONDITIONERS, SingularBlockError, solve_newton_system
+from .constraints import SUPPORTED, allowed_projectors  # noqa: F401  (allowed_projectors: public here too)
+from .guards import inverted_springs
+from .krylov import PRECONDITIONERS
 from .krylov import norm as _norm
-
-SUPPORTED = (FixAtoms, FixCartesian, FixedPlane, FixedLine)
+from .policy import (
+    DIRECT_MAX_UNKNOWNS,
+    SolveError,
+    assembled,
+    check_solver,
+    smallest_symmetric_eigenvalue,
+    solve_system,
+)
 
 
 class ConvergenceError(RuntimeError):
-    """MSMNewton cannot reach equilibrium: floppy or singular Jacobian, non-finite values, no decrease."""
+    """MSMNewton cannot reach equilibrium: floppy or singular Jacobian, non-finite values, no decrease.
 
+    ``reason``: "singular", "ill-conditioned", "unstable", "not converged" (``policy``) or
+    "floppy", "not finite", "no progress"; ``cause``: the linear solve's SolveError, if any;
+    ``left_at``: "best" (the atoms hold the state of lowest force norm found) or "start"
+    (restored to the run's start, because the best one had folded springs), None when the
+    error came before any step; ``folded_p``: the springs turned inside out (relative to the
+    run's start) at the state where the run gave up."""
 
-def _removed_directions(constraint):
-    """Unit vectors of the displacements ``constraint`` forbids (k, 3)."""
-    if isinstance(constraint, FixCartesian):
-        return np.eye(3)[constraint.mask]
-    if isinstance(constraint, FixedPlane):
-        return constraint.dir[None, :]
-    return np.linalg.svd(constraint.dir[None, :])[2][1:]  # FixedLine: the plane normal to the line
-
-
-def allowed_projectors(atoms):
-    """Per-node orthogonal projectors (N, 3, 3) onto the displacements atoms' constraints allow.
-
-    Constraints on the same node combine by intersecting their allowed subspaces.
-    """
-    P_n33 = np.tile(np.eye(3), (len(atoms), 1, 1))
-    for constraint in atoms.constraints:
-        if not isinstance(constraint, SUPPORTED):
-            names = ", ".join(c.__name__ for c in SUPPORTED)
-            raise ValueError(f"MSMNewton supports the constraints {names}; got {constraint!r}")
-        index = np.unique(constraint.index)
-        if isinstance(constraint, FixAtoms):
-            P_n33[index] = 0.0
-            continue
-        for r in _removed_directions(constraint):
-            q_k3 = P_n33[index] @ r  # r's part inside the allowed subspace
-            qq_k = np.einsum("ki,ki->k", q_k3, q_k3)
-            cut = qq_k > 1e-12
-            P_n33[index[cut]] -= q_k3[cut, :, None] * q_k3[cut, None, :] / qq_k[cut, None, None]
-    return P_n33
+    def __init__(self, message, reason="failed", cause=None):
+        super().__init__(message)
+        self.reason, self.cause = reason, cause
+        self.left_at, self.folded_p = None, np.zeros(0, dtype=np.int64)
 
 
 def curvature_scale(atoms) -> float:
@@ -103,7 +91,8 @@ class MSMNewton(Optimizer):
     """
 
     def __init__(self, atoms, logfile="-", trajectory=None, append_trajectory=False, maxstep=None,
-                 max_retries=10, max_linear_iterations=2000, patience=10, preconditioner="auto", **kwargs):
+                 max_retries=10, max_linear_iterations=2000, patience=10, preconditioner="auto", solver="auto",
+                 **kwargs):
         if not isinstance(getattr(atoms, "calc", None), MSMCalculator):
             raise ValueError(f"MSMNewton needs ase.Atoms with an MSMCalculator attached; got {atoms!r}")
         if maxstep is None:
@@ -118,6 +107,7 @@ class MSMNewton(Optimizer):
         if preconditioner not in PRECONDITIONERS:
             raise ValueError(f"preconditioner={preconditioner!r}; choose one of {PRECONDITIONERS}")
         self.preconditioner = preconditioner
+        self.solver = check_solver(solver)
         allowed_projectors(atoms)  # unsupported constraints fail here already
         super().__init__(atoms, restart=None, logfile=logfile, trajectory=trajectory,
                          append_trajectory=append_trajectory, **kwargs)
@@ -130,8 +120,37 @@ class MSMNewton(Optimizer):
         self._best_norm, self._stalled = np.inf, 0
         self._multigrid = {}  # the multigrid hierarchy, kept across steps (krylov.solve_newton_system)
         self._held = None  # the projectors for which the network was checked to hold every free node
+        self._start = self._best = None  # the run's first positions; (positions, force norm, step) of the best state
+        self.solvers = {"iterative": 0, "direct": 0}  # the linear solves each solver answered
 
     def step(self):
+        """One Newton step (``_step``); on a ConvergenceError the atoms are left clean (``_leave_clean``)."""
+        if self._start is None:
+            self._start = self.atoms.get_positions()
+        try:
+            self._step()
+        except ConvergenceError as error:
+            self._leave_clean(error)
+            raise
+
+    def _leave_clean(self, error):
+        """Count the springs folded (relative to the run's start) where the run gave up, then leave the atoms at
+        the best state found when it has none folded, else at the start; say which in ``error``."""
+        atoms, springs = self.atoms, self.atoms.calc.springs
+        cell = self.atoms.calc.spring_cell(atoms)
+        folded_p = np.flatnonzero(inverted_springs(springs, self._start, atoms.positions, cell, cell))
+        best_x, best_norm, best_step = self._best if self._best is not None else (self._start, np.inf, 0)
+        clean = best_step > 0 and not inverted_springs(springs, self._start, best_x, cell, cell).any()
+        atoms.set_positions(best_x if clean else self._start)
+        error.left_at, error.folded_p = ("best" if clean else "start"), folded_p
+        folded = "" if not folded_p.size else (
+            f"; {folded_p.size} spring(s) folded (turned inside out relative to the run's start) there: "
+            f"{folded_p[:10].tolist()}{' ...' if folded_p.size > 10 else ''}")
+        where = (f"the best state found (force norm {best_norm:.3g} at step {best_step})" if clean else
+                 "the start of the run" + (" (the best state found had folded springs)" if best_step > 0 else ""))
+        error.args = (f"{error.args[0]}{folded}; the atoms are left at {where}",)
+
+    def _step(self):
         atoms, calc = self.atoms, self.atoms.calc
         P_n33 = allowed_projectors(atoms)
         free = np.flatnonzero(np.einsum("nii->n", P_n33) > 0.5)
@@ -143,22 +162,27 @@ class MSMNewton(Optimizer):
         f_f3 = _project(P_f33, calc.get_forces(atoms)[free])
         norm = _norm(f_f3)
         if not np.isfinite(norm):
-            raise ConvergenceError(f"the forces are not finite at step {self.nsteps}")
+            raise ConvergenceError(f"the forces are not finite at step {self.nsteps}", "not finite")
+        if self._best is None or norm < self._best[1]:
+            self._best = (x_n3, norm, self.nsteps)
         lin = Linearisation(x_n3, calc.arrays, S_p, L_p, _springs_of(free, calc.arrays), calc.spring_cell(atoms))
         if self._held is None or not np.array_equal(self._held, P_n33):
             _check_held(lin, free, P_f33)
             self._held = P_n33
         rtol = self._forcing(norm)
+        cause = None
         for _ in range(self.max_retries + 1):
             tried = self.shift
             try:
-                dx_f3, iterations, _, failure = solve_newton_system(
-                    lin, free, P_f33, f_f3, rtol, self.max_linear_iterations, tried, self.preconditioner, x_n3,
-                    self._multigrid)
-            except SingularBlockError as error:
-                raise ConvergenceError(f"the network is floppy: {error} (springs of zero stiffness?)") from None
-            self.linear_iterations += iterations
-            if failure is None:
+                dx_jf3, answer = solve_system(lin, free, P_f33, f_f3[None], rtol, self.solver, shift=tried,
+                                              maxiter=self.max_linear_iterations, preconditioner=self.preconditioner,
+                                              positions_n3=x_n3, cache=self._multigrid)
+            except SolveError as error:  # a larger shift regularises: try it
+                cause, failure = error, str(error)
+            else:
+                dx_f3, failure = dx_jf3[0], None
+                self.linear_iterations += answer.iterations
+                self.solvers[answer.solver] += 1
                 new_norm = self._try_step(x_n3, free, dx_f3, P_f33, norm)
                 if new_norm is not None:
                     self._check_progress(new_norm, np.abs(atoms.positions - x_n3).max(), x_n3)
@@ -168,10 +192,10 @@ class MSMNewton(Optimizer):
                 self._first_shift = 0.1 * _mean_trace(P_f33, lin.direction_tensors(lin.kd_p)[free])
             self.shift = max(10.0 * self.shift, self._first_shift)
         atoms.set_positions(x_n3)
+        reason, why = _diagnose(lin, free, P_f33, cause)
         raise ConvergenceError(
             f"no step lowers the force norm {norm:.3g} at step {self.nsteps}, even with the shift "
-            f"s = {tried:.3g} eV/Å^2 (last try: {failure}); the Jacobian is singular or indefinite here "
-            f"(a floppy mode or a mechanical instability)")
+            f"s = {tried:.3g} eV/Å^2 (last try: {failure}); {why}", reason, cause)
 
     def _forcing(self, norm):
         """Relative linear tolerance: Eisenstat-Walker choice 2, floored near the target."""
@@ -196,7 +220,7 @@ class MSMNewton(Optimizer):
             raise ConvergenceError(
                 f"no progress in {self.patience} steps: the force norm stays above {self._best_norm:.3g} with steps "
                 f"of at most {step:.2g} Å, the rounding floor of the forces at positions up to {np.abs(x_n3).max():.3g} Å; "
-                f"ask for a larger fmax")
+                f"ask for a larger fmax", "no progress")
 
     def _try_step(self, x_n3, free, dx_f3, P_f33, norm0):
         """Move along dx_f3 if that lowers the forces enough; the new force norm, or None.
@@ -226,6 +250,26 @@ class MSMNewton(Optimizer):
             alpha *= 0.5
         atoms.set_positions(x_n3)
         return None
+
+
+def _diagnose(lin, free, P_f33, cause):
+    """(reason, sentence): why no step helped, measured on the constrained Jacobian at the state (systems up to
+    DIRECT_MAX_UNKNOWNS unknowns): the smallest eigenvalue of its symmetric part, else the solve's own failure."""
+    if 3 * len(free) > DIRECT_MAX_UNKNOWNS:
+        return ("not converged" if cause is None else cause.reason,
+                f"the Jacobian ({3 * len(free)} unknowns) is too large to diagnose here (guards.condition_estimate)")
+    A = assembled(lin, free, P_f33)
+    smallest, mode_m = smallest_symmetric_eigenvalue(A)
+    if smallest < -1e-10 * float(np.abs(A.diagonal()).max()):
+        amplitude_f = np.linalg.norm(mode_m.reshape(-1, 3), axis=1)
+        nodes = free[np.argsort(-amplitude_f)[:10]].tolist()
+        return "unstable", (f"the state is mechanically unstable: the symmetric part of the constrained Jacobian has "
+                            f"the eigenvalue {smallest:.4g} eV/Å^2, its mode largest on the nodes {nodes} (for D != 0 "
+                            "it can be indefinite at a stable equilibrium near nu = 0.5: compare with FIRE)")
+    if cause is not None:
+        return cause.reason, f"the Jacobian is {cause.reason} here"
+    return "no decrease", (f"the symmetric part of the Jacobian is positive definite here (smallest eigenvalue "
+                           f"{smallest:.4g} eV/Å^2): the forces are too far from linear for the steps tried")
 
 
 def _springs_of(free, arrays):
@@ -261,5 +305,5 @@ def _check_held(lin, free, P_f33):
         raise ConvergenceError(
             f"the network is floppy: node {n} may move in {allowed_f[f]} direction(s) but its {degree} spring(s) "
             f"hold it in only {held_f[f]} ({loose.size} such node(s): {free[loose[:10]].tolist()}); "
-            f"fix these nodes or remove them")
+            f"fix these nodes or remove them", "floppy")
 

@@ -246,10 +246,24 @@ def test_isolated_free_node_is_floppy(tiny_cube):
 
 def test_failed_linear_solve_raises(tiny_cube):
     atoms = expanded(tiny_cube, 0.3, held=held_layer(tiny_cube, 0.4))
+    start = atoms.get_positions()
     with pytest.raises(ConvergenceError, match="no step lowers the force norm .* BiCGSTAB reached relative residual 1 "
-                                               "after 0 iterations") as error:
-        MSMNewton(atoms, logfile=None, max_linear_iterations=0).run(fmax=1e-8)
-    assert isinstance(error.value, RuntimeError)
+                                               "after 0 iterations.* left at the start of the run") as error:
+        MSMNewton(atoms, logfile=None, max_linear_iterations=0, solver="iterative").run(fmax=1e-8)
+    assert isinstance(error.value, RuntimeError) and error.value.reason == "not converged"
+    assert error.value.left_at == "start" and np.array_equal(atoms.positions, start)
+
+
+def test_failed_iterative_solve_falls_back_to_the_direct_one(tiny_cube):
+    """The policy (ase_msm.static.policy): the Krylov solve given no iterations fails, the LU answers."""
+    atoms = expanded(tiny_cube, 0.3, held=held_layer(tiny_cube, 0.4))
+    reference = atoms.copy()
+    reference.calc = atoms.calc
+    newton = MSMNewton(atoms, logfile=None, max_linear_iterations=0)
+    assert newton.run(fmax=1e-8)
+    assert newton.solvers["direct"] >= 1 and newton.solvers["iterative"] == 0 and newton.linear_iterations == 0
+    MSMNewton(reference, logfile=None).run(fmax=1e-8)
+    assert np.allclose(atoms.positions, reference.positions, rtol=0, atol=1e-7)
 
 
 def test_unsupported_constraint_and_calculator(tiny_cube):
