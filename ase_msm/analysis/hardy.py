@@ -35,7 +35,12 @@ from scipy.spatial import cKDTree
 from ..base.checks import finite_points
 from ..kernel.calculator import msm_calculator
 from ..kernel.forces import VOIGT_I, VOIGT_J, virial_rows
-from ..model.geometry import check_cell, nearest_shifts, spring_midpoints, spring_vectors
+from ..model.geometry import (
+    check_cell,
+    nearest_shifts,
+    spring_midpoints,
+    spring_vectors,
+)
 
 RADIUS_FACTOR = 1.5  # the paper's probe radius, 1.5 <L>
 MEASURES = ("small", "green")

@@ -34,21 +34,29 @@ from .tables import elastic_report
 
 def _elastic(args):
     import json
+    import warnings
 
-    from ..analysis.elastic import elastic_tensor
+    from ..analysis.elastic import UnstableTensorWarning, elastic_tensor
     from ..io.aseio import read_msm_network
     from ..model.material import dispersion_from_poisson
 
     try:
         atoms = read_msm_network(args.network)
         if args.D is not None or args.nu is not None:
-            atoms.calc.D = args.D if args.D is not None else dispersion_from_poisson(args.nu)
-        result = elastic_tensor(atoms, relaxed=not args.affine)
-    except ValueError as error:  # a foreign or free network, floppy modes, no equilibrium
-        args.command_parser.error(f"{args.network}: {error}")
+            # --D / --nu ask explicitly for that D, also for a table tuned for another (said below)
+            atoms.calc.set(D=args.D if args.D is not None else dispersion_from_poisson(args.nu), allow_other_D=True)
+        with warnings.catch_warnings():  # the report prints its own UNSTABLE line
+            warnings.simplefilter("ignore", UnstableTensorWarning)
+            result = elastic_tensor(atoms, relaxed=not args.affine, solver=args.solver)
+    except ValueError as error:  # a foreign or free network, a singular Jacobian (SolveError), no equilibrium
+        reason = getattr(error, "reason", None)
+        args.command_parser.error(f"{args.network}: {'' if reason is None else reason + ': '}{error}")
     calc = atoms.calc
     print(f"{args.network}: {len(atoms)} nodes, {len(calc.springs)} springs, D = {calc.D:.6g}, "
-          f"V = {result.volume:.6g} Å^3")
+          f"V = {result.volume:.6g} Å^3, solver {result.solver}")
+    tuned_D = calc.springs.tuned_D
+    if tuned_D is not None and tuned_D != calc.D:
+        print(f"note: the spring table was tuned for D = {tuned_D:.6g}; --D/--nu use it with D = {calc.D:.6g}")
     print(elastic_report(result))
     if args.json:
         from ..base.atomic import write_atomically
@@ -108,6 +116,9 @@ def build_parser() -> argparse.ArgumentParser:
     dispersion_of.add_argument("--D", type=dispersion, help="dispersion fraction; none given: the file's D, else 0")
     dispersion_of.add_argument("--nu", type=poisson_ratio, help="or set D from this Poisson ratio (Eq. 12)")
     elastic.add_argument("--affine", action="store_true", help="the affine (unrelaxed) tensor only")
+    elastic.add_argument("--solver", choices=("auto", "iterative", "direct"), default="auto",
+                         help="the relaxation's linear solve: sparse LU, Krylov, or auto (LU for small networks, "
+                              "else Krylov with LU as fallback; ase_msm.static.policy)")
     elastic.add_argument("--json", metavar="FILE", help="write the tensors and moduli as JSON")
     elastic.set_defaults(run=_elastic, outputs=("json",), command_parser=elastic)
     return parser

@@ -3,8 +3,10 @@
 ``read_msm_network(path)`` gives the nodes as ``Network.make_atoms()`` does (cell = box,
 pbc as the network, a free network's non-inner nodes under FixAtoms, per-node array ``inner``), ``atoms.info["msm_cutoff"]``,
 and an MSMCalculator carrying the file's spring table, with the dispersion ``D`` stored in
-the file (``Network.save(..., D=...)``, or written by ``write_msm_network``) and D = 0
-(plain springs) when the file has none; ``atoms.info["msm_D"]`` says which.
+the file (``Network.save(..., D=...)``, or written by ``write_msm_network``), else the D a
+tuned table records (``SpringTable.tuned_D``), else D = 0 (plain springs);
+``atoms.info["msm_D"]`` says which.  A file whose D differs from its table's ``tuned_D``
+raises the calculator's ValueError naming both.
 ``write_msm_network(path, atoms)`` writes Atoms that carry an MSMCalculator back as a
 network file (reference positions = the atoms' positions; the calculator's spring table,
 stiffness included, a periodic one with the shifts of those positions; ``info["msm_cutoff"]``, which ``Network.atoms`` / ``make_atoms`` set).  ASE finds both through the
@@ -25,7 +27,8 @@ def read_msm_network(filename: str, index=None) -> Atoms:
     """The network file ``filename`` as Atoms with an MSMCalculator (one image: ``index`` is ignored)."""
     network = Network.load(filename)
     with np.load(filename, allow_pickle=False) as data:
-        D = float(data["D"]) if "D" in data.files else 0.0
+        tuned_D = network.springs.tuned_D
+        D = float(data["D"]) if "D" in data.files else (0.0 if tuned_D is None else tuned_D)
     atoms = network.make_atoms()
     atoms.info["msm_D"] = D  # make_atoms sets msm_cutoff
     atoms.calc = MSMCalculator(network.springs, D=D)
@@ -52,7 +55,8 @@ def write_msm_network(filename: str, atoms: Atoms) -> None:
                              f"up to {shear:.3g} Å (cell {cell.round(6).tolist()})")
         # the shifts of the atoms' positions (after atoms.wrap(), say), as the calculator uses them
         springs = SpringTable(springs.pairs_p2, springs.stiffness_p, springs.rest_length_p, springs.n_nodes,
-                              nearest_shifts(atoms.positions, springs.pairs_p2, atoms.cell.array), periodic=True)
+                              nearest_shifts(atoms.positions, springs.pairs_p2, atoms.cell.array), periodic=True,
+                              tuned_D=springs.tuned_D)
     inner = atoms.get_array("inner").astype(bool) if "inner" in atoms.arrays else None
     network = Network(atoms.positions, springs, np.diag(atoms.cell.array), atoms.info["msm_cutoff"], inner)
     network.save(filename, overwrite=True, D=atoms.calc.D)

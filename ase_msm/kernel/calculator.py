@@ -31,7 +31,7 @@ class SpringCollapseError(ValueError):
     """A spring shrank below the allowed fraction of its rest length."""
 
 
-PARAMETERS = ("springs", "material", "D", "volume", "min_length_ratio")
+PARAMETERS = ("springs", "material", "D", "volume", "min_length_ratio", "allow_other_D")
 
 
 class MSMCalculator(Calculator):
@@ -41,7 +41,10 @@ class MSMCalculator(Calculator):
     held by reference; a dict from ``SpringTable.todict()`` is accepted), the dispersion
     from ``material`` (a Material, or its ``todict()``) or ``D`` directly (exactly one of
     the two); ``volume`` for the stress (None: the cell volume); ``min_length_ratio``: a
-    spring shorter than this fraction of its rest length raises SpringCollapseError.
+    spring shorter than this fraction of its rest length raises SpringCollapseError;
+    ``allow_other_D``: use a tuned table (``springs.tuned_D`` recorded by kL-tune, ikL-tune,
+    elastic-tune) with another D than it was tuned for, which otherwise raises ValueError
+    naming both (the tuning is right only with its own D).
     Any other keyword raises TypeError (ASE's own ``label``, ``directory``, ``atoms`` and
     ``restart`` are passed on to ase's Calculator).
 
@@ -72,7 +75,8 @@ class MSMCalculator(Calculator):
     """
 
     implemented_properties = ["energy", "free_energy", "forces", "stress", "stresses"]
-    default_parameters = {"material": None, "D": None, "volume": None, "min_length_ratio": 1e-6}
+    default_parameters = {"material": None, "D": None, "volume": None, "min_length_ratio": 1e-6,
+                          "allow_other_D": False}
     discard_results_on_any_change = True
     nolabel = True
     _pass = None  # the last KernelPass, valid for self.atoms
@@ -82,12 +86,12 @@ class MSMCalculator(Calculator):
 
     def __init__(self, springs: "SpringTable | dict", material: "Material | dict | None" = None,
                  D: float | None = None, volume: float | None = None, min_length_ratio: float = 1e-6,
-                 **kwargs):
+                 allow_other_D: bool = False, **kwargs):
         if (material is None) == (D is None):
             raise ValueError("give exactly one of material= or D=")
         self._arrays = None
         super().__init__(springs=springs, material=material, D=D, volume=volume,
-                         min_length_ratio=min_length_ratio, **kwargs)
+                         min_length_ratio=min_length_ratio, allow_other_D=allow_other_D, **kwargs)
 
     def _get_name(self) -> str:
         return "msm"  # ase.db's calculator column and get_calculator_class("msm")
@@ -115,9 +119,12 @@ class MSMCalculator(Calculator):
             if not (0.0 <= ratio < 1.0):
                 raise ValueError(f"min_length_ratio={kwargs['min_length_ratio']!r} must lie in [0, 1)")
             kwargs["min_length_ratio"] = ratio
+        if "allow_other_D" in kwargs:
+            kwargs["allow_other_D"] = bool(kwargs["allow_other_D"])
         merged = {**self.parameters, **kwargs}
         if merged.get("material") is None and merged.get("D") is None:
             raise ValueError("give exactly one of material= or D=")
+        _check_tuned_D(merged)
         changed = super().set(**kwargs)
         if changed:
             self._arrays = self._anchors = None
@@ -289,6 +296,19 @@ class MSMCalculator(Calculator):
         S_p, L_p = self.spring_tensions(atoms)
         H = Linearisation(self._pass.positions, self.arrays, S_p, L_p, cell=self.spring_cell(self.atoms)).hessian()
         return H if format == "sparse" else H.toarray()
+
+def _check_tuned_D(parameters):
+    """ValueError when a tuned table meets another D than it was tuned for, unless allow_other_D."""
+    springs, material = parameters.get("springs"), parameters.get("material")
+    tuned = getattr(springs, "tuned_D", None)
+    if tuned is None or parameters.get("allow_other_D"):
+        return
+    D = float(material.D if material is not None else parameters["D"])
+    if abs(D - tuned) > 1e-12 * max(1.0, abs(tuned)):
+        source = f"material={material!r}" if material is not None else f"D={D:.6g}"
+        raise ValueError(f"the spring table was tuned for D = {tuned:.10g} but the calculator is given D = {D:.10g} "
+                         f"({source}); use D={tuned:.10g}, or allow_other_D=True to use the table with another D")
+
 
 def _register(cls) -> None:
     """ASE's calculator name "msm" is ``cls`` from now on: it replaces the stand-in that

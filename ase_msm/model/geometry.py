@@ -13,9 +13,10 @@ Wrapping a node into the cell (``atoms.wrap()``) moves it by a lattice vector, w
 change its springs' vectors under fixed shifts; so the calculator forms the springs of a
 node that jumped (by a quarter cell or more since its springs were imaged) through the
 nearest image of their nodes again (``follow_images``, ``nearest_shifts``, as MD codes
-treat bonds), and a wrap or a node moved by a lattice vector changes nothing.  This needs
-every spring shorter than half the cell (true for a network built with cutoff < box / 2
-until a spring stretches to half the box; a longer one raises).
+treat bonds), and a wrap or a node moved by a lattice vector changes nothing.  The image
+is decided in scaled coordinates, so it survives any shear or strain of the cell; it needs
+every spring's scaled separation to stay below half a cell in each component (true for a
+network built with cutoff < box / 2 until a spring reaches half the cell; one there raises).
 """
 import numba
 import numpy as np
@@ -52,24 +53,27 @@ def _scaled(positions_n3, cell):
     return np.asarray(positions_n3, dtype=np.float64) @ np.linalg.inv(check_cell(cell, True))
 
 
+IMAGE_MARGIN = 1e-9  # a scaled separation within this of half a cell has two equally near images
+
+
 def nearest_shifts(positions_n3, pairs_p2, cell) -> np.ndarray:
-    """Each spring's cell shift to the nearest image of b seen from a (scaled coordinates:
-    S_p = -rint(s_b - s_a)), int8 (P, 3); the table's own shifts while no node has left the
-    image it was built in.  ValueError if a spring is not shorter than half the cell's
-    smallest width (then its nearest image is not the rounded one, or not unique)."""
+    """Each spring's cell shift to the nearest image of b seen from a, decided in scaled coordinates:
+    S_p = -rint(s_b - s_a), int8 (P, 3).  The image so chosen is unique unless a component of
+    the scaled separation lies (within IMAGE_MARGIN) half a cell across, and it does not change
+    under any affine deformation of cell and nodes (a shear, a strain: scaled coordinates are
+    invariant), so a state sheared or jiggled from the built one keeps the table's shifts as long
+    as no spring's scaled separation crosses half a cell.  ValueError naming the spring when the
+    image is not unique."""
     cell_33 = check_cell(cell, True)
     s_n3 = _scaled(positions_n3, cell_33)
     r_p3 = s_n3[pairs_p2[:, 1]] - s_n3[pairs_p2[:, 0]]
     shift_p3 = np.rint(r_p3)
-    r_p3 -= shift_p3
-    d_p3 = r_p3 @ cell_33
-    L2_p = np.einsum("pi,pi->p", d_p3, d_p3)
-    faces = np.linalg.norm(np.cross(cell_33[[1, 2, 0]], cell_33[[2, 0, 1]]), axis=1)
-    half_width = 0.5 * abs(np.linalg.det(cell_33)) / faces.max()
-    if L2_p.size and L2_p.max() >= half_width**2:
-        p = int(np.argmax(L2_p))
-        raise ValueError(f"spring {p} (nodes {tuple(pairs_p2[p].tolist())}) is {np.sqrt(L2_p[p]):.4g} long, not shorter "
-                         f"than half the cell's smallest width ({half_width:.4g}): its periodic image is ambiguous")
+    across_p = np.abs(r_p3 - shift_p3).max(axis=1) if len(r_p3) else np.zeros(0)
+    if across_p.size and across_p.max() >= 0.5 - IMAGE_MARGIN:
+        p = int(np.argmax(across_p))
+        raise ValueError(f"spring {p} (nodes {tuple(pairs_p2[p].tolist())}) lies half a cell across: its scaled "
+                         f"separation is {np.round(r_p3[p], 10).tolist()} cells, so two periodic images are equally "
+                         "near and its periodic image is ambiguous")
     return (-shift_p3).astype(SHIFT_DTYPE)
 
 

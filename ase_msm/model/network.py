@@ -15,6 +15,7 @@ from ase.constraints import FixAtoms
 
 from ..base.atomic import write_atomically
 from ..base.checks import check_box, check_open, finite_points
+from .geometry import nearest_shifts
 from .material import D_RANGE
 from .pairs import check_periodic_cutoff, pairs_within, periodic_pairs_within
 from .rsa import random_points
@@ -161,9 +162,27 @@ class Network:
         if missing:
             raise ValueError(f"{path} lacks the arrays {sorted(missing)}")
         shifts = arrays.get("shifts")  # older files and free networks have none
+        tuned_D = arrays.get("tuned_D")  # a tuned table's D (files before it have none)
         springs = SpringTable(arrays["pairs"], arrays["stiffness"], arrays["rest_length"],
-                              n_nodes=len(arrays["positions"]), shifts=shifts, periodic=shifts is not None)
-        return cls(arrays["positions"], springs, arrays["box"], arrays["cutoff"], arrays["inner"])
+                              n_nodes=len(arrays["positions"]), shifts=shifts, periodic=shifts is not None,
+                              tuned_D=None if tuned_D is None else float(tuned_D))
+        network = cls(arrays["positions"], springs, arrays["box"], arrays["cutoff"], arrays["inner"])
+        if springs.periodic:
+            check_shifts(network.positions, springs, network.cell, path)
+        return network
+
+
+def check_shifts(positions_n3, springs, cell, source="the table"):
+    """ValueError naming the first spring whose cell shift is not its nodes' nearest image in scaled coordinates
+    (``geometry.nearest_shifts``): a corrupted shift, which the calculator would silently re-image."""
+    nearest_p3 = nearest_shifts(positions_n3, springs.pairs_p2, cell)
+    bad_p = np.flatnonzero(np.any(nearest_p3 != springs.shift_p3, axis=1))
+    if bad_p.size:
+        p = int(bad_p[0])
+        raise ValueError(f"{source}: spring {p} (nodes {tuple(springs.pairs_p2[p].tolist())}) has the cell shift "
+                         f"{tuple(springs.shift_p3[p].tolist())} but its nodes' nearest image is through "
+                         f"{tuple(nearest_p3[p].tolist())} ({bad_p.size} such spring(s)): the cell shifts do not "
+                         "match the positions (a corrupted file?)")
 
 
 def _check_cutoff(cutoff):

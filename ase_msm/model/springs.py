@@ -5,7 +5,9 @@ edits one in place (the arrays are read-only).
 """
 import numpy as np
 
+from ..base.checks import check_open
 from .geometry import SHIFT_DTYPE, spring_midpoints, spring_vectors
+from .material import D_RANGE
 
 RULES = ("k", "kL")
 
@@ -67,12 +69,15 @@ class SpringTable:
     ``stiffness_p`` in eV/Å^2 and ``rest_length_p`` in Å.  ``periodic=True``: the springs
     live in a periodic cell and ``shift_p3`` (int8, default zeros) holds each spring's
     integer cell shift S_p, so that its vector is x_b - x_a + S_p . cell
-    (``ase_msm.model.geometry``); a free table has ``shift_p3 = None``.  Validated on
-    construction; each violation raises ValueError naming the offending spring.
+    (``ase_msm.model.geometry``); a free table has ``shift_p3 = None``.  ``tuned_D``: the
+    dispersion the stiffnesses were tuned for (kL-tune, ikL-tune, elastic-tune record it;
+    None: a table valid for any D); ``MSMCalculator`` refuses the table with another D unless
+    told ``allow_other_D=True``.  Validated on construction; each violation raises ValueError
+    naming the offending spring.
     """
 
     def __init__(self, pairs, stiffness, rest_length, n_nodes: int | None = None, shifts=None,
-                 periodic: bool = False):
+                 periodic: bool = False, tuned_D: float | None = None):
         pairs = np.asarray(pairs)
         if pairs.ndim != 2 or pairs.shape[1] != 2:
             raise ValueError(f"pairs must have shape (P, 2), got {pairs.shape}")
@@ -118,6 +123,7 @@ class SpringTable:
         self.rest_length_p = _frozen(rest_length)
         self.shift_p3 = shifts
         self.n_nodes = n_nodes
+        self.tuned_D = None if tuned_D is None else check_open("tuned_D", tuned_D, D_RANGE)
 
     @property
     def periodic(self) -> bool:
@@ -139,21 +145,23 @@ class SpringTable:
         if not len(self):
             return f"SpringTable(0 springs, {self.n_nodes} nodes)"
         k, L0 = self.stiffness_p, self.rest_length_p
+        tuned = "" if self.tuned_D is None else f", tuned for D = {self.tuned_D:.6g}"
         return (f"SpringTable({len(self)} {'periodic ' if self.periodic else ''}springs, {self.n_nodes} nodes, k {k.min():.4g}..{k.max():.4g} eV/Å^2, "
-                f"L0 {L0.min():.4g}..{L0.max():.4g} Å)")
+                f"L0 {L0.min():.4g}..{L0.max():.4g} Å{tuned})")
 
     @property
     def degree_n(self) -> np.ndarray:
         """Number of springs attached to each node (b_n in Section 3)."""
         return np.bincount(self.pairs_p2.ravel(), minlength=self.n_nodes)
 
-    def replace(self, stiffness=None, rest_length=None) -> "SpringTable":
-        """A new, validated table with other stiffnesses or rest lengths."""
+    def replace(self, stiffness=None, rest_length=None, tuned_D=None) -> "SpringTable":
+        """A new, validated table with other stiffnesses or rest lengths; it records ``tuned_D`` (the D it
+        was tuned for), None by default: new stiffnesses are not the tuned ones."""
         return SpringTable(
             self.pairs_p2,
             self.stiffness_p if stiffness is None else stiffness,
             self.rest_length_p if rest_length is None else rest_length,
-            n_nodes=self.n_nodes, shifts=self.shift_p3, periodic=self.periodic,
+            n_nodes=self.n_nodes, shifts=self.shift_p3, periodic=self.periodic, tuned_D=tuned_D,
         )
 
     def with_stiffness(self, material, rule: str = "k", volume: float | None = None, select_p=None) -> "SpringTable":
@@ -179,16 +187,21 @@ class SpringTable:
         return self.replace(stiffness=stiffness)
 
     def save_arrays(self) -> dict:
-        """The arrays of the table (a periodic one adds its ``shifts``)."""
+        """The arrays of the table (a periodic one adds its ``shifts``, a tuned one ``tuned_D``)."""
         arrays = {"pairs": self.pairs_p2, "stiffness": self.stiffness_p, "rest_length": self.rest_length_p}
         if self.periodic:
             arrays["shifts"] = self.shift_p3
+        if self.tuned_D is not None:
+            arrays["tuned_D"] = np.array(self.tuned_D)
         return arrays
 
     def todict(self) -> dict:
-        """The table as plain arrays plus ``n_nodes`` (a periodic one adds ``shifts``);
-        ``SpringTable.fromdict`` inverts it."""
-        return {**self.save_arrays(), "n_nodes": self.n_nodes}
+        """The table as plain arrays plus ``n_nodes`` (a periodic one adds ``shifts``, a tuned one the float
+        ``tuned_D``); ``SpringTable.fromdict`` inverts it."""
+        dct = {**self.save_arrays(), "n_nodes": self.n_nodes}
+        if self.tuned_D is not None:
+            dct["tuned_D"] = self.tuned_D
+        return dct
 
     @classmethod
     def fromdict(cls, dct: dict) -> "SpringTable":
@@ -200,5 +213,6 @@ class SpringTable:
         shifts = dct.get("shifts")
         if shifts is not None:
             shifts = np.asarray(shifts, dtype=np.int64).reshape(-1, 3)
+        tuned_D = dct.get("tuned_D")
         return cls(pairs, dct["stiffness"], dct["rest_length"], n_nodes=int(dct["n_nodes"]), shifts=shifts,
-                   periodic=shifts is not None)
+                   periodic=shifts is not None, tuned_D=None if tuned_D is None else float(tuned_D))

@@ -247,7 +247,8 @@ def _profile(probes, scaled, relaxed, theory, axis):
 
 def elastic_metrics(network, springs, material):
     """The elastic tensor of the unloaded periodic network (``ase_msm.analysis.elastic``): the relaxed
-    moduli, their ratios to the material's, the affine K and nu, and both tensors."""
+    moduli, their ratios to the material's, the affine K and nu, both tensors, ``stable`` (Born's
+    criterion, False with an UnstableTensorWarning), the smallest eigenvalue and the solver that answered."""
     atoms = network.make_atoms(constrained=False)
     atoms.calc = MSMCalculator(springs, material=material)
     try:
@@ -258,6 +259,7 @@ def elastic_metrics(network, springs, material):
     return dict(K=relaxed["K"], G=relaxed["G"], E=relaxed["E"], nu=relaxed["nu"], K_ratio=relaxed["K"] / material.K,
                 E_ratio=relaxed["E"] / material.E, nu_set=material.nu, zener=relaxed["zener"],
                 anisotropy=relaxed["universal_anisotropy"], K_affine=affine["K"], nu_affine=affine["nu"],
+                stable=result.stable, min_eigenvalue=result.min_eigenvalue, solver=result.solver,
                 relaxed=result.relaxed.tolist(), affine=result.affine.tolist())
 
 

@@ -135,6 +135,8 @@ def _check_value(source, key, value, default):
     if isinstance(default, (int, float)):
         if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value:
             _fail(source, key, value, "must be a number")
+        if not abs(value) < float("inf"):
+            _fail(source, key, value, "must be a finite number")
         if isinstance(default, int) and not isinstance(value, int):
             _fail(source, key, value, "must be an integer")
         if key in POSITIVE and not value > 0:
@@ -148,6 +150,10 @@ def _check_value(source, key, value, default):
                 isinstance(v, (int, float)) and not isinstance(v, bool) and (v > 0 or not default) for v in value)):
             _fail(source, key, value, "must be a list of three positive numbers" if default else
                   "must be [] or a point [x, y, z]")
+        if not all(abs(v) < float("inf") for v in value):
+            _fail(source, key, value, "must hold finite numbers")
+        if kind is int and not all(float(v).is_integer() for v in value):
+            _fail(source, key, value, "must be a list of three positive integers (nodes along each axis)")
         return [kind(v) for v in value]
     if isinstance(default, dict):
         if not isinstance(value, dict):

@@ -51,6 +51,8 @@ def _pcg(b_f3, M_f33, rtol, maxiter, op_args):
         _axpy(-alpha, Ap, r)
         blocks_times(M_f33, r, z)
         rz_new = _dot(r, z)
+        if rz == 0.0:
+            return x, it + 1, BREAKDOWN
         beta = rz_new / rz
         for i in range(p.shape[0]):
             for c in range(3):
@@ -79,7 +81,10 @@ def _bicgstab(b_f3, M_f33, rtol, maxiter, op_args):
                 p[i, c] = r[i, c] + beta * (p[i, c] - omega * v[i, c])
         blocks_times(M_f33, p, y)
         newton_operator(y, *op_args, v)
-        alpha = rho_new / _dot(r_hat, v)
+        rv = _dot(r_hat, v)
+        if rv == 0.0 or not np.isfinite(rv):  # breakdown (numba raises ZeroDivisionError on a zero division)
+            return x, it, BREAKDOWN
+        alpha = rho_new / rv
         _axpy(alpha, y, x)
         _axpy(-alpha, v, r)  # r is now s
         if np.sqrt(_dot(r, r)) <= target:

@@ -21,7 +21,7 @@ from .policy import (
     SolveError,
     assembled,
     check_solver,
-    smallest_symmetric_eigenvalue,
+    diagnose,
     solve_system,
 )
 
@@ -253,23 +253,11 @@ class MSMNewton(Optimizer):
 
 
 def _diagnose(lin, free, P_f33, cause):
-    """(reason, sentence): why no step helped, measured on the constrained Jacobian at the state (systems up to
-    DIRECT_MAX_UNKNOWNS unknowns): the smallest eigenvalue of its symmetric part, else the solve's own failure."""
+    """(reason, sentence): why no step helped, measured on the constrained Jacobian (``policy.diagnose``)."""
     if 3 * len(free) > DIRECT_MAX_UNKNOWNS:
         return ("not converged" if cause is None else cause.reason,
                 f"the Jacobian ({3 * len(free)} unknowns) is too large to diagnose here (guards.condition_estimate)")
-    A = assembled(lin, free, P_f33)
-    smallest, mode_m = smallest_symmetric_eigenvalue(A)
-    if smallest < -1e-10 * float(np.abs(A.diagonal()).max()):
-        amplitude_f = np.linalg.norm(mode_m.reshape(-1, 3), axis=1)
-        nodes = free[np.argsort(-amplitude_f)[:10]].tolist()
-        return "unstable", (f"the state is mechanically unstable: the symmetric part of the constrained Jacobian has "
-                            f"the eigenvalue {smallest:.4g} eV/Å^2, its mode largest on the nodes {nodes} (for D != 0 "
-                            "it can be indefinite at a stable equilibrium near nu = 0.5: compare with FIRE)")
-    if cause is not None:
-        return cause.reason, f"the Jacobian is {cause.reason} here"
-    return "no decrease", (f"the symmetric part of the Jacobian is positive definite here (smallest eigenvalue "
-                           f"{smallest:.4g} eV/Å^2): the forces are too far from linear for the steps tried")
+    return diagnose(assembled(lin, free, P_f33), free, cause)
 
 
 def _springs_of(free, arrays):

@@ -187,6 +187,22 @@ def direct_solve(A, b_jm, free_f, what, rtol, symmetric=False):
     return x_mj.T, residual
 
 
+def diagnose(A, free_f, cause=None):
+    """(reason, sentence): why a state admits no Newton step, measured on its constrained Jacobian A
+    (``assembled``): "unstable" when the symmetric part has a negative eigenvalue (its mode's nodes
+    named), else the linear solve's own failure (``cause``, a SolveError), else "no decrease"."""
+    smallest, mode_m = smallest_symmetric_eigenvalue(A)
+    if smallest < -1e-10 * float(np.abs(A.diagonal()).max()):
+        return "unstable", (f"the state is mechanically unstable: the symmetric part of the constrained Jacobian has "
+                            f"the eigenvalue {smallest:.4g} eV/Å^2, its mode largest on the nodes "
+                            f"{_nodes_of(mode_m, free_f)} (for D != 0 it can be indefinite at a stable equilibrium "
+                            "near nu = 0.5: compare with FIRE)")
+    if cause is not None:
+        return cause.reason, f"the linear solve failed here ({cause.reason}) and the state is not unstable"
+    return "no decrease", (f"the symmetric part of the Jacobian is positive definite here (smallest eigenvalue "
+                           f"{smallest:.4g} eV/Å^2): the forces are too far from linear for the steps tried")
+
+
 def solve_system(lin, free_f, P_f33, b_jf3, rtol, solver="auto", *, shift=0.0, maxiter=None,
                  preconditioner="jacobi", positions_n3=None, cache=None, direct_first=False, max_residual=0.5,
                  what="the Jacobian"):

@@ -24,8 +24,24 @@ names are all here.  ``elastic`` calibrates the response itself instead.
 from ..analysis.measures import kl_score
 from .calibrate import ElasticReport, elastic_tune
 from .descent import CLAMP, METHODS, MIN_CHANGE, PROGRESS, TARGET, Options, clamp_box
-from .methods import UPDATES, TuningReport, ikl_tune, kl_const, kl_tune, probe_nodes, variants
-from .terms import EPS, IDENTITY_6, VOIGT_WEIGHT, ForceBalance, Prestrain, ProbeStress, target_stress
+from .methods import (
+           UPDATES,
+           TuningReport,
+           ikl_tune,
+           kl_const,
+           kl_tune,
+           probe_nodes,
+           variants,
+)
+from .terms import (
+           EPS,
+           IDENTITY_6,
+           VOIGT_WEIGHT,
+           ForceBalance,
+           Prestrain,
+           ProbeStress,
+           target_stress,
+)
 
 __all__ = ["CLAMP", "EPS", "IDENTITY_6", "METHODS", "MIN_CHANGE", "PROGRESS", "TARGET", "UPDATES", "VOIGT_WEIGHT",
            "ElasticReport", "elastic_tune", "ForceBalance", "Options", "Prestrain", "ProbeStress", "TuningReport", "clamp_box", "ikl_tune", "kl_const",

@@ -22,7 +22,16 @@ from ..analysis.measures import check_table, kl_score
 from ..base.checks import check_open
 from ..model.material import D_RANGE
 from ..model.network import inner_mask
-from .descent import CLAMP, MIN_CHANGE, PROGRESS, TARGET, Options, _Descent, _is_number, _PaperStep
+from .descent import (
+    CLAMP,
+    MIN_CHANGE,
+    PROGRESS,
+    TARGET,
+    Options,
+    _Descent,
+    _is_number,
+    _PaperStep,
+)
 from .terms import EPS, ForceBalance, Prestrain, ProbeStress, _vdot, target_stress
 
 UPDATES = ("gradient", "paper")
@@ -168,13 +177,15 @@ def kl_tune(network, springs, material=None, *, D=None, eps=EPS, clamp=CLAMP, ta
     pre-strain's bulk virial stress fixed (D = 0: sum k L^2 over the bulk springs, Eq. 15;
     periodic: all springs); without it the bulk modulus drops by ~7 % (docs/tuning.md).
     ``callback(iteration, springs)`` sees each new table; ``logfile``: ASE-style ('-' stdout, None silent, path or file).
-    Returns (new SpringTable with the original rest lengths, TuningReport).
+    Returns (new SpringTable with the original rest lengths and ``tuned_D`` the D tuned for, TuningReport).
     """
     check_table(network, springs)
     options = Options(eps, clamp, target, min_change, max_iter, keep_modulus, method)
-    prestrain, balance, keep_c, _, shift = _prestrain(network, springs, _dispersion(material, D), options)
-    return _kl_stage("kL-tune", springs, prestrain, balance, springs.stiffness_p, options, keep_c, shift,
-                     logfile, callback)
+    D = _dispersion(material, D)
+    prestrain, balance, keep_c, _, shift = _prestrain(network, springs, D, options)
+    table, report = _kl_stage("kL-tune", springs, prestrain, balance, springs.stiffness_p, options, keep_c, shift,
+                              logfile, callback)
+    return table.replace(tuned_D=D), report
 
 
 def probe_nodes(network, radius):
@@ -200,7 +211,8 @@ def ikl_tune(network, springs, material, *, eps=EPS, clamp=CLAMP, target=TARGET,
     kL-tune step.  A final kL-tune stage restores S_kL < ``target``; it barely moves
     the stress (docs/tuning.md).  The clamp is relative to ``springs`` throughout.
     Other arguments as ``kl_tune`` (``max_iter`` there: 1000).  Returns (table, report):
-    the histories of the stress and final stages, the first kL-tune in ``report.stages``.
+    the table records ``tuned_D`` = material.D; the report holds the histories of the stress
+    and final stages, the first kL-tune in ``report.stages``.
     """
     if update not in UPDATES:
         raise ValueError(f"update={update!r}; choose one of {UPDATES}")
@@ -242,7 +254,7 @@ def ikl_tune(network, springs, material, *, eps=EPS, clamp=CLAMP, target=TARGET,
     report.iterations += final.iterations
     report.stop_reason, report.clamped, report.stages = final.stop_reason, final.clamped, (kl_report,)
     report.seconds = time.perf_counter() - t0
-    return table, report
+    return table.replace(tuned_D=material.D), report
 
 
 def variants(network, material, logfile=None) -> dict:

@@ -132,15 +132,15 @@ def test_krylov_solver_agrees_with_the_direct_one(network):
 
 
 @pytest.mark.parametrize("solver", ["direct", "krylov"])
-def test_a_floppy_network_is_refused(network, solver):
-    """A node without springs: H is singular; a clear error instead of a number."""
+def test_a_node_without_springs_is_held_out(network, solver):
+    """A node without springs carries no force: it is held out of the solve and every solver gives the
+    tensor of the network without it (before issue 18 the two solvers refused it as floppy)."""
     x_n3, box, springs = network
     loose = SpringTable(springs.pairs_p2, springs.stiffness_p, springs.rest_length_p, n_nodes=len(x_n3) + 1,
                         shifts=springs.shift_p3, periodic=True)
     atoms = periodic_atoms(np.vstack([x_n3, box / 2]), box, loose, 0.2)
-    with pytest.raises(ValueError, match="floppy"):
-        elastic_tensor(atoms, solver=solver)
-    assert elastic_tensor(atoms, relaxed=False).affine[0, 0] > 0  # the affine tensor needs no solve
+    base = elastic_tensor(periodic_atoms(x_n3, box, springs, 0.2), solver="direct").relaxed
+    assert np.allclose(elastic_tensor(atoms, solver=solver).relaxed, base, rtol=0, atol=1e-8 * np.abs(base).max())
 
 
 def test_moduli_of_an_isotropic_tensor():

@@ -269,14 +269,29 @@ def test_guards_ignore_wrapping(periodic_net):
 
 
 def test_a_spring_across_half_the_cell_raises(periodic_net):
-    """Re-imaging needs springs shorter than half the cell: a node thrown half a box away says so."""
+    """The image is decided in scaled coordinates: a spring whose nodes sit half a cell apart has two
+    equally near images, and the re-imaging says so (naming the spring)."""
     atoms = _periodic_atoms(periodic_net)
     atoms.get_forces()
-    node = int(np.argmax(atoms.positions[:, 0]))
-    atoms.positions[node, 0] += 0.5 * PBOX[0]  # leaves the cell: its springs get re-imaged
-    with pytest.raises(ValueError, match=r"spring \d+ \(nodes \(\d+, \d+\)\) is .* long, not shorter than half the cell's "
-                                         r"smallest width \(1.5\): its periodic image is ambiguous"):
+    a, b = (int(i) for i in periodic_net.springs.pairs_p2[0])
+    atoms.positions[a] = atoms.positions[b] + [0.5 * PBOX[0], 0.0, 0.0]  # jumps: its springs get re-imaged
+    with pytest.raises(ValueError, match=rf"spring 0 \(nodes \({a}, {b}\)\) lies half a cell across: its scaled "
+                                         r"separation is \[-0.5, 0.0, 0.0\] cells, .* its periodic image is ambiguous"):
         atoms.get_forces()
+
+
+def test_a_node_thrown_far_takes_the_nearest_scaled_image(periodic_net):
+    """Not half a cell across: the image is unique, and the forces are those of the nearest images."""
+    atoms = _periodic_atoms(periodic_net)
+    node = int(np.argmax(atoms.positions[:, 0]))
+    atoms.positions[node, 0] += 0.4 * PBOX[0]
+    fresh = atoms.copy()
+    fresh.calc = MSMCalculator(atoms.calc.springs, D=atoms.calc.D)
+    atoms.positions[node, 0] -= 0.4 * PBOX[0]
+    atoms.get_forces()  # imaged here, then the node jumps: only its springs are imaged again
+    atoms.positions[node, 0] += 0.4 * PBOX[0]
+    assert np.all(np.isfinite(atoms.get_forces()))
+    assert np.allclose(atoms.get_forces(), fresh.get_forces(), rtol=0, atol=1e-12)
 
 
 def _two_pass_virial(atoms, springs, D):
