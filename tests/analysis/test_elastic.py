@@ -368,3 +368,24 @@ def test_an_unstable_stiffness_is_flagged():
     assert moduli(unstable)["K"] < 0
     report = elastic_report(ElasticTensor(affine=stable, relaxed=unstable, stress=np.zeros(6), volume=1.0, D=0.0))
     assert "UNSTABLE: the relaxed stiffness" in report and "the affine" not in report.split("UNSTABLE")[1]
+
+
+def test_cli_solver_choice_and_unstable_line(capsys, tmp_path):
+    """``--solver`` picks the relaxation's solve (the report names who answered); an unstable tensor prints
+    its UNSTABLE line (and no Python warning on top); a bad choice is a usage error."""
+    from ase_msm import cubic_lattice_network
+    from ase_msm.cli import main
+
+    net = cubic_lattice_network((4, 4, 4), pbc=True)
+    path, squeezed = str(tmp_path / "lattice.npz"), str(tmp_path / "squeezed.npz")
+    net.save(path)
+    net.save(squeezed, springs=net.springs.replace(rest_length=net.springs.rest_length_p * 1.3))
+    for solver in ("direct", "iterative"):
+        assert main(["elastic", path, "--solver", solver]) == 0
+        out = capsys.readouterr().out
+        assert f"solver {solver}" in out and "UNSTABLE" not in out
+    assert main(["elastic", squeezed]) == 0
+    captured = capsys.readouterr()
+    assert "UNSTABLE: the relaxed stiffness is not positive definite" in captured.out
+    assert "UnstableTensorWarning" not in captured.err
+    exits_with_usage_error(capsys, ["elastic", path, "--solver", "lu"], "invalid choice: 'lu'")

@@ -434,3 +434,45 @@ def test_periodic_cubic_lattice_stress_is_analytic():
         return (_lattice_stress(lattice, k1, k2, np.eye(3) + E) - _lattice_stress(lattice, k1, k2, np.eye(3) - E)) / (2 * h)
     assert np.allclose(derivative(0, 0), [(k1 + 2 * k2) / a, k2 / a, k2 / a, 0, 0, 0], rtol=1e-8, atol=1e-8)
     assert np.allclose(derivative(1, 2) / 2, [0, 0, 0, k2 / a, 0, 0], rtol=1e-8, atol=1e-8)
+
+
+@pytest.mark.filterwarnings("ignore:logm result may be inaccurate")  # FrechetCellFilter's, harmless
+@pytest.mark.parametrize("shear", [0.01, 0.05])
+def test_a_box_just_above_twice_the_cutoff_relaxes_and_reloads(shear, tmp_path):
+    """Box 1.8, cutoff 0.885: jiggled 0.01 Å a spring is longer than half the box (0.9), which the
+    Cartesian rule refused; in scaled coordinates its image is unique (and shear-invariant), so a fresh
+    calculator keeps the table's shifts, FrechetCellFilter relaxes the state and a reread one agrees."""
+    net = random_network(box=(1.8, 1.8, 1.8), seed=1, pbc=True)
+    material = Material(K=100.0, nu=0.3)
+    atoms = net.atoms
+    atoms.calc = MSMCalculator(net.with_stiffness(material, "kL"), material=material)
+    atoms.positions += np.random.default_rng(1).normal(scale=0.01, size=atoms.positions.shape)
+    cell = atoms.cell.array.copy()
+    cell[1, 0] += shear * cell[0, 0]
+    atoms.set_cell(cell, scale_atoms=True)
+    pairs, shifts = net.springs.pairs_p2, net.springs.shift_p3
+    assert np.linalg.norm(spring_vectors(atoms.positions, pairs, shifts, cell), axis=1).max() > 0.9  # the edge is hit
+    assert np.array_equal(nearest_shifts(atoms.positions, pairs, cell), shifts)
+    cell_filter = FrechetCellFilter(atoms)
+    start = np.abs(cell_filter.get_forces()).max()
+    FIRE(cell_filter, logfile=None).run(fmax=1e-4, steps=150)  # to 1e-4: 100 (1 %) - 860 (5 %) steps, 1.6-18 s
+    assert np.abs(cell_filter.get_forces()).max() < 0.1 * start
+    ase.io.write(tmp_path / "relaxed.traj", atoms)
+    reread = ase.io.read(tmp_path / "relaxed.traj")
+    reread.calc = MSMCalculator(atoms.calc.springs, material=material)
+    assert np.allclose(reread.get_forces(), atoms.get_forces(), rtol=0, atol=1e-12)
+    assert np.allclose(reread.get_stress(), atoms.get_stress(), rtol=0, atol=1e-12)
+
+
+def test_a_corrupted_cell_shift_is_refused_on_load(periodic_net, tmp_path):
+    periodic_net.save(tmp_path / "net.npz")
+    assert np.array_equal(Network.load(tmp_path / "net.npz").springs.shift_p3, periodic_net.springs.shift_p3)
+    with np.load(tmp_path / "net.npz") as data:
+        arrays = {key: data[key] for key in data.files}
+    arrays["shifts"] = arrays["shifts"].copy()
+    p = int(np.flatnonzero(np.any(arrays["shifts"] != 0, axis=1))[0])
+    arrays["shifts"][p] = 0
+    np.savez(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(ValueError, match=rf"bad.npz: spring {p} \(nodes .*\) has the cell shift \(0, 0, 0\) but its nodes' "
+                                         r"nearest image is through .* the cell shifts do not match the positions"):
+        Network.load(tmp_path / "bad.npz")

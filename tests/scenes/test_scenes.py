@@ -338,3 +338,20 @@ def test_sets_are_validated_together_in_any_order():
         assert scene.outputs == ["young"] and scene.load.kind == "uniaxial"
     with pytest.raises(SceneError, match="need load.kind = 'uniaxial'"):
         load_scene(path, sets=['outputs=["young"]'])
+
+
+def test_lattice_shape_and_non_finite_numbers_are_refused_under_their_own_keys():
+    with pytest.raises(SceneError, match=r"network.shape = \[4.6, 4, 4\]: must be a list of three positive integers"):
+        scene_from_dict({"network": {"kind": "lattice", "shape": [4.6, 4, 4]}})
+    with pytest.raises(SceneError, match=r"material.K = inf: must be a finite number"):
+        scene_from_dict({"material": {"K": float("inf")}})
+    with pytest.raises(SceneError, match=r"network.box = \[inf, 4.0, 4.0\]: must hold finite numbers"):
+        scene_from_dict({"network": {"box": [float("inf"), 4.0, 4.0]}})
+    assert scene_from_dict({"network": {"kind": "lattice", "shape": [4.0, 4, 4]}}).network.shape == [4, 4, 4]
+
+
+def test_elastic_metrics_keep_stability_and_the_solver():
+    net = random_network(box=(3.0, 3.0, 3.0), seed=2, pbc=True)
+    material = Material(K=100.0, nu=0.3)
+    metrics = scene_run.elastic_metrics(net, net.with_stiffness(material, "kL"), material)
+    assert metrics["stable"] is True and metrics["min_eigenvalue"] > 0 and metrics["solver"] in ("direct", "iterative")
