@@ -123,8 +123,10 @@ class ElasticTensor:
 
     @property
     def stable(self) -> bool:
-        """Born's criterion: the symmetric part of C is positive definite."""
-        return self.min_eigenvalue > 0
+        """Born's criterion: the symmetric part of C is positive definite (its smallest eigenvalue above
+        1e-9 of the largest: a floppy network's zero eigenvalue in round-off is not stable)."""
+        eig_6 = np.linalg.eigvalsh(0.5 * (self.C + self.C.T))
+        return bool(eig_6[0] > 1e-9 * np.abs(eig_6).max())
 
     @property
     def moduli(self) -> dict:
@@ -231,7 +233,8 @@ def elastic_tensor(atoms, relaxed: bool = True, fmax: float | None = None, solve
     if not result.stable:
         warnings.warn(f"the {'relaxed' if relaxed else 'affine'} elastic tensor is not positive definite (smallest "
                       f"eigenvalue of its symmetric part {result.min_eigenvalue:.4g} eV/Å^3): the network is "
-                      "mechanically unstable (Born), its moduli describe no stable solid", UnstableTensorWarning,
+                      "mechanically unstable (Born; a negative eigenvalue) or floppy (a zero one), its moduli describe "
+                      "no stable solid", UnstableTensorWarning,
                       stacklevel=2)
     return result
 

@@ -7,6 +7,8 @@ linear tolerance follows Eisenstat and Walker (inexact Newton, quadratic converg
 near the solution), and the step is backtracked until the constrained force norm
 decreases (there is no energy to line-search on when D != 0).  See docs/solvers.md.
 """
+import warnings
+
 import numpy as np
 from ase.optimize.optimize import Optimizer
 
@@ -24,6 +26,10 @@ from .policy import (
     diagnose,
     solve_system,
 )
+
+
+class FoldedSpringsWarning(RuntimeWarning):
+    """An unconverged MSMNewton run stopped with springs turned inside out."""
 
 
 class ConvergenceError(RuntimeError):
@@ -122,6 +128,22 @@ class MSMNewton(Optimizer):
         self._held = None  # the projectors for which the network was checked to hold every free node
         self._start = self._best = None  # the run's first positions; (positions, force norm, step) of the best state
         self.solvers = {"iterative": 0, "direct": 0}  # the linear solves each solver answered
+
+    def run(self, fmax=0.05, steps=100_000_000):
+        """ASE's ``run``; a run that ends unconverged with springs folded relative to its start (the atoms stay
+        where it stopped, so that ``run`` can go on) warns with FoldedSpringsWarning naming them (``folded_p``)."""
+        converged = super().run(fmax=fmax, steps=steps)
+        self.folded_p = np.zeros(0, dtype=np.int64)
+        if not converged and self._start is not None:
+            cell = self.atoms.calc.spring_cell(self.atoms)
+            self.folded_p = np.flatnonzero(inverted_springs(self.atoms.calc.springs, self._start, self.atoms.positions,
+                                                            cell, cell))
+            if self.folded_p.size:
+                warnings.warn(f"MSMNewton stopped unconverged after {self.nsteps} steps with {self.folded_p.size} "
+                              f"spring(s) folded (turned inside out relative to the run's start): "
+                              f"{self.folded_p[:10].tolist()}{' ...' if self.folded_p.size > 10 else ''}",
+                              FoldedSpringsWarning, stacklevel=2)
+        return converged
 
     def step(self):
         """One Newton step (``_step``); on a ConvergenceError the atoms are left clean (``_leave_clean``)."""

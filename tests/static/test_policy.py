@@ -19,6 +19,7 @@ from ase_msm.kernel.jacobian import Linearisation
 from ase_msm.model.springs import SpringTable
 from ase_msm.static import policy
 from ase_msm.static.guards import inverted_springs
+from ase_msm.static.newton import FoldedSpringsWarning
 
 
 @pytest.fixture(scope="module")
@@ -188,3 +189,26 @@ def test_a_failed_relaxation_names_its_folded_springs_and_never_leaves_them(cell
     assert error.value.left_at in ("best", "start")
     if error.value.left_at == "start":
         assert np.array_equal(atoms.positions, start)
+
+
+def test_an_unconverged_run_with_folded_springs_warns(cell_net):
+    """Out of steps is ASE's False (the atoms stay, so the run can go on), but not silently folded."""
+    atoms = _atoms(cell_net, 0.3)
+    atoms.positions += np.random.default_rng(3).normal(scale=0.02, size=atoms.positions.shape)
+    newton = MSMNewton(atoms, logfile=None)
+    p = int(np.argmin(atoms.calc.springs.rest_length_p))
+
+    def fold():
+        if newton.nsteps == 1:
+            x = atoms.get_positions()
+            x[atoms.calc.springs.pairs_p2[p, 0]] += 1.2 * atoms.calc.springs.vectors(x, atoms.cell.array)[p]
+            atoms.set_positions(x)
+    newton.attach(fold, interval=1)
+    with pytest.warns(FoldedSpringsWarning, match=r"stopped unconverged after 2 steps with \d+ spring\(s\) folded"):
+        assert not newton.run(fmax=1e-12, steps=2)
+    assert p in newton.folded_p
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        quiet = _atoms(cell_net, 0.3)
+        quiet.positions += np.random.default_rng(3).normal(scale=0.02, size=quiet.positions.shape)
+        assert not MSMNewton(quiet, logfile=None).run(fmax=1e-12, steps=1)  # unconverged, unfolded: no warning

@@ -1,6 +1,5 @@
 """A tuned table carries the D it was tuned for (issue 18): recorded, kept through files and rows, and
 a calculator with another D refuses it unless told otherwise."""
-import numpy as np
 import pytest
 
 from ase_msm import Material, MSMCalculator, Network, SpringTable, random_network, results
