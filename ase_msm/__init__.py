@@ -23,6 +23,8 @@ from .io import plugin  # noqa: F401  (registers "msm" with ASE; imports only AS
 
 _EXPORTS = {
     "ConvergenceError": "static.newton", "MSMNewton": "static.newton", "curvature_scale": "static.newton",
+    "SolveError": "static.policy", "SingularError": "static.policy", "IllConditionedError": "static.policy",
+    "UnstableError": "static.policy", "UnreachableError": "static.policy", "NotConvergedError": "static.policy",
     "HardyProbes": "analysis.hardy", "hardy_stresses": "analysis.hardy", "node_probes": "analysis.hardy",
     "von_mises": "analysis.hardy",
     "ElasticTensor": "analysis.elastic", "elastic_tensor": "analysis.elastic", "moduli": "analysis.elastic",
@@ -72,3 +74,11 @@ if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazi
     from .scenes.run import run_scene  # noqa: F401
     from .scenes.spec import Scene, SceneError, load_scene  # noqa: F401
     from .static.newton import ConvergenceError, MSMNewton, curvature_scale  # noqa: F401
+    from .static.policy import (  # noqa: F401
+        IllConditionedError,
+        NotConvergedError,
+        SingularError,
+        SolveError,
+        UnreachableError,
+        UnstableError,
+    )

@@ -12,6 +12,8 @@ Tables:
            0.01 A) to fmax 1e-8 eV/A within 300 steps: the result (converged, out of steps, or the
            ConvergenceError's reason and where the atoms were left), steps, the linear solves each
            solver answered, folded springs of the result, CPU seconds.
+  --lu     the direct solve's cost: SuperLU of the assembled relaxation Jacobian for boxes 4, 6, 8
+           (the measurement behind policy.DIRECT_MAX_UNKNOWNS), CPU seconds and L+U memory.
 """
 import argparse
 import time
@@ -21,7 +23,10 @@ import numpy as np
 from bench_kernel import machine
 
 from ase_msm import ConvergenceError, Material, MSMCalculator, MSMNewton, random_network
+import scipy.sparse.linalg as spla
+
 from ase_msm.analysis.elastic import UnstableTensorWarning, elastic_tensor
+from ase_msm.kernel.jacobian import Linearisation
 from ase_msm.static.guards import inverted_springs
 from ase_msm.tuning import kl_tune
 
@@ -108,12 +113,33 @@ def newtons(box, seed):
             newton_row(f"shear {shear:.0%}, nu {nu}", net, material, deform)
 
 
+def lu_cost(seed):
+    print(f"{'box':>4s} {'nodes':>6s} {'unknowns':>8s} {'nu':>5s} {'nnz':>9s} {'splu s':>7s} {'LU MB':>7s}")
+    for box in (4.0, 6.0, 8.0):
+        net = random_network(box=(box,) * 3, seed=seed, pbc=True)
+        for nu in (0.25, 0.45):
+            material = Material(K=100.0, nu=nu)
+            atoms = net.make_atoms(constrained=False)
+            atoms.calc = MSMCalculator(net.with_stiffness(material, "kL"), material=material)
+            last = atoms.calc.kernel_pass(atoms, springs=True)
+            lin = Linearisation(last.positions, atoms.calc.arrays, last.S_p, last.L_p, cell=atoms.cell.array)
+            A = lin.hessian()[3:, 3:].tocsc()
+            t0 = time.process_time()
+            lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A")
+            seconds = time.process_time() - t0
+            print(f"{box:4.0f} {len(net):6d} {A.shape[0]:8d} {nu:5.2f} {A.nnz:9d} {seconds:7.2f} "
+                  f"{(lu.L.nnz + lu.U.nnz) * 12 / 1e6:7.1f}", flush=True)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--box", type=float, default=4.0)
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--lu", action="store_true", help="only the LU cost table")
     args = parser.parse_args()
     print(f"machine: {machine()}; box {args.box}^3 periodic, seed {args.seed}")
+    if args.lu:
+        return lu_cost(args.seed)
     tensors(args.box, args.seed)
     newtons(args.box, args.seed)
 

@@ -90,6 +90,13 @@ class MSMNewton(Optimizer):
     can be indefinite near nu = 0.5), so after large deformations the equilibrium
     found may be unstable: compare with FIRE there.
 
+    ``solver``: "auto" (Krylov, and the sparse LU when it fails and the system fits
+    ``policy.DIRECT_MAX_UNKNOWNS``), "iterative" or "direct" (``ase_msm.static.policy``);
+    ``solvers`` counts the steps each answered.  After a ConvergenceError the atoms hold the
+    best state found (lowest force norm at a step's start) if it has no spring folded relative
+    to the start, else the start (``error.left_at``; ``error.folded_p`` the folded springs);
+    a run out of steps returns False and warns (FoldedSpringsWarning) if springs are folded.
+
     Raises ConvergenceError (with the reason) when a free node's springs do not hold
     it in all its allowed directions, on non-finite forces, when no step lowers the
     forces even at the largest shift, or after ``patience`` steps in a row lost in

@@ -32,7 +32,7 @@ from .krylov import SingularBlockError, solve_newton_system
 
 SOLVERS = ("auto", "iterative", "direct")
 ALIASES = {"krylov": "iterative"}  # the elastic tensor's name before the policy
-# The direct fallback's size limit.  Measured (benchmarks/stability_table.py --lu, one thread, periodic random
+# The direct fallback's size limit.  Measured (benchmarks/solve_edges.py --lu, one thread, periodic random
 # networks, kL rule, MMD ordering): CPU seconds / LU memory of the factorisation at nu = 0.25 and 0.45:
 # 1,284 unknowns 0.08 s / 8 MB and 0.22 s / 17 MB; 4,161: 1.6 s / 61 MB and 4.8 s / 140 MB;
 # 9,900: 24 s / 266 MB and 41 s / 658 MB (time ~ m^2, memory ~ m^1.7).
