@@ -146,12 +146,18 @@ def condition_1norm(A, lu=None):
 
 
 def smallest_symmetric_eigenvalue(A):
-    """(lambda_min, its eigenvector) of the symmetric part (A + A^T) / 2 (dense below 1,500 unknowns, else ARPACK)."""
+    """(lambda_min, its eigenvector) of the symmetric part (A + A^T) / 2 (dense below 1,500 unknowns, else ARPACK,
+    at most 2,000 restarts; NaN when it does not converge)."""
     S = 0.5 * (A + A.T)
     if S.shape[0] <= 1500:
         w, V = np.linalg.eigh(S.toarray())
         return float(w[0]), V[:, 0]
-    w, V = spla.eigsh(S.tocsc(), k=1, which="SA", tol=1e-6, maxiter=20 * S.shape[0])
+    try:
+        w, V = spla.eigsh(S.tocsc(), k=1, which="SA", tol=1e-6, maxiter=2000)
+    except spla.ArpackNoConvergence as error:  # no converged Ritz value: not measured
+        if not len(error.eigenvalues):
+            return np.nan, np.zeros(S.shape[0])
+        w, V = error.eigenvalues, error.eigenvectors
     return float(w[0]), V[:, 0]
 
 
