@@ -212,3 +212,20 @@ def test_an_unconverged_run_with_folded_springs_warns(cell_net):
         quiet = _atoms(cell_net, 0.3)
         quiet.positions += np.random.default_rng(3).normal(scale=0.02, size=quiet.positions.shape)
         assert not MSMNewton(quiet, logfile=None).run(fmax=1e-12, steps=1)  # unconverged, unfolded: no warning
+
+
+def test_D_near_its_upper_limit_is_answered_by_the_direct_solve(cell_net):
+    """Issue 18's first case: at D = 0.9999 BiCGSTAB stalls (regular but ill-conditioned); "auto" falls back
+    to the LU, whose tensor is stable with K -> 0 as (1 - D) (the relaxed K vanishes at the kernel's limit)."""
+    material = Material(K=100.0, nu=0.3)
+    springs = cell_net.with_stiffness(material, "kL")
+    K = {}
+    for D in (0.9999, 0.99999):
+        atoms = cell_net.make_atoms(constrained=False)
+        atoms.calc = MSMCalculator(springs, D=D)
+        with pytest.raises(policy.NotConvergedError, match="BiCGSTAB reached relative residual"):
+            elastic_tensor(atoms, solver="iterative")
+        result = elastic_tensor(atoms, solver="auto")
+        assert result.solver == "direct" and result.stable
+        K[D] = result.K
+    assert K[0.99999] / K[0.9999] == pytest.approx(0.1, rel=0.05)
