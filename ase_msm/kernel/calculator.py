@@ -37,7 +37,7 @@ class SpringCollapseError(ValueError):
     """
 
 
-PARAMETERS = ("springs", "material", "D", "volume", "min_length_ratio", "backend")
+PARAMETERS = ("springs", "material", "D", "volume", "min_length_ratio", "backend", "allow_other_D")
 
 
 class MSMCalculator(Calculator):
@@ -59,6 +59,10 @@ class MSMCalculator(Calculator):
     backend : str
         The kernel that evaluates the pass, a name in ``ase_msm.kernel.forces.BACKENDS``
         ("compiled": numba, the default; "reference": numpy).
+    allow_other_D : bool
+        Use a tuned table (``springs.tuned_D``, recorded by kL-tune, ikL-tune, elastic-tune)
+        with another D than it was tuned for, which otherwise raises ValueError naming both
+        (the tuning is right only with its own D).
     **kwargs
         ASE's ``label``, ``directory``, ``atoms`` and ``restart``; any other keyword
         raises TypeError.
@@ -70,7 +74,8 @@ class MSMCalculator(Calculator):
     ValueError
         For both or neither of ``material`` and ``D``, a D outside (-0.5, 1), a volume
         that is not a positive finite number, a ``min_length_ratio`` outside [0, 1), an
-        unknown backend, a springs or material argument of another type.
+        unknown backend, a springs or material argument of another type, a tuned table
+        with another D (without ``allow_other_D``).
 
     Notes
     -----
@@ -105,7 +110,7 @@ class MSMCalculator(Calculator):
 
     implemented_properties = ["energy", "free_energy", "forces", "stress", "stresses"]
     default_parameters = {"material": None, "D": None, "volume": None, "min_length_ratio": 1e-6,
-                          "backend": "compiled"}
+                          "backend": "compiled", "allow_other_D": False}
     discard_results_on_any_change = True
     nolabel = True
     _pass = None  # the last KernelPass, valid for self.atoms
@@ -115,12 +120,12 @@ class MSMCalculator(Calculator):
 
     def __init__(self, springs: "SpringTable | dict", material: "Material | dict | None" = None,
                  D: float | None = None, volume: float | None = None, min_length_ratio: float = 1e-6,
-                 backend: str = "compiled", **kwargs):
+                 backend: str = "compiled", allow_other_D: bool = False, **kwargs):
         if (material is None) == (D is None):
             raise ValueError("give exactly one of material= or D=")
         self._arrays = None
         super().__init__(springs=springs, material=material, D=D, volume=volume,
-                         min_length_ratio=min_length_ratio, backend=backend, **kwargs)
+                         min_length_ratio=min_length_ratio, backend=backend, allow_other_D=allow_other_D, **kwargs)
 
     def _get_name(self) -> str:
         return "msm"  # ase.db's calculator column and get_calculator_class("msm")
@@ -150,9 +155,12 @@ class MSMCalculator(Calculator):
             kwargs["min_length_ratio"] = ratio
         if "backend" in kwargs and kwargs["backend"] not in BACKENDS:
             raise ValueError(f"backend={kwargs['backend']!r}; choose one of {', '.join(BACKENDS)}")
+        if "allow_other_D" in kwargs:
+            kwargs["allow_other_D"] = bool(kwargs["allow_other_D"])
         merged = {**self.parameters, **kwargs}
         if merged.get("material") is None and merged.get("D") is None:
             raise ValueError("give exactly one of material= or D=")
+        _check_tuned_D(merged)
         changed = super().set(**kwargs)
         if changed:
             self._arrays = self._anchors = None
@@ -346,6 +354,19 @@ class MSMCalculator(Calculator):
         S_p, L_p = self.spring_tensions(atoms)
         H = Linearisation(self._pass.positions, self.arrays, S_p, L_p, cell=self.spring_cell(self.atoms)).hessian()
         return H if format == "sparse" else H.toarray()
+
+def _check_tuned_D(parameters):
+    """ValueError when a tuned table meets another D than it was tuned for, unless allow_other_D."""
+    springs, material = parameters.get("springs"), parameters.get("material")
+    tuned = getattr(springs, "tuned_D", None)
+    if tuned is None or parameters.get("allow_other_D"):
+        return
+    D = float(material.D if material is not None else parameters["D"])
+    if abs(D - tuned) > 1e-12 * max(1.0, abs(tuned)):
+        source = f"material={material!r}" if material is not None else f"D={D:.6g}"
+        raise ValueError(f"the spring table was tuned for D = {tuned:.10g} but the calculator is given D = {D:.10g} "
+                         f"({source}); use D={tuned:.10g}, or allow_other_D=True to use the table with another D")
+
 
 def _register(cls) -> None:
     """ASE's calculator name "msm" is ``cls`` from now on: it replaces the stand-in that

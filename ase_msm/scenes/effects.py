@@ -165,7 +165,8 @@ def _relaxed(ctx, value):
 def elastic_metrics(ctx):
     """The elastic tensor of the unloaded periodic network (``ase_msm.analysis.elastic``) with
     the table and D in use: the relaxed moduli, their ratios to the material's, the affine K
-    and nu, and both tensors."""
+    and nu, both tensors, ``stable`` (Born's criterion, False with an UnstableTensorWarning),
+    the smallest eigenvalue and the solver that answered."""
     atoms = ctx.network.make_atoms(constrained=False)
     atoms.calc = ctx.calculator()
     try:
@@ -176,6 +177,7 @@ def elastic_metrics(ctx):
     return dict(K=relaxed["K"], G=relaxed["G"], E=relaxed["E"], nu=relaxed["nu"], K_ratio=relaxed["K"] / material.K,
                 E_ratio=relaxed["E"] / material.E, nu_set=material.nu, zener=relaxed["zener"],
                 anisotropy=relaxed["universal_anisotropy"], K_affine=affine["K"], nu_affine=affine["nu"],
+                stable=result.stable, min_eigenvalue=result.min_eigenvalue, solver=result.solver,
                 relaxed=result.relaxed.tolist(), affine=result.affine.tolist())
 
 

@@ -132,15 +132,15 @@ def test_krylov_solver_agrees_with_the_direct_one(network):
 
 
 @pytest.mark.parametrize("solver", ["direct", "krylov"])
-def test_a_floppy_network_is_refused(network, solver):
-    """A node without springs: H is singular; a clear error instead of a number."""
+def test_a_node_without_springs_is_held_out(network, solver):
+    """A node without springs carries no force: it is held out of the solve and every solver gives the
+    tensor of the network without it (before issue 18 the two solvers refused it as floppy)."""
     x_n3, box, springs = network
     loose = SpringTable(springs.pairs_p2, springs.stiffness_p, springs.rest_length_p, n_nodes=len(x_n3) + 1,
                         shifts=springs.shift_p3, periodic=True)
     atoms = periodic_atoms(np.vstack([x_n3, box / 2]), box, loose, 0.2)
-    with pytest.raises(ValueError, match="floppy"):
-        elastic_tensor(atoms, solver=solver)
-    assert elastic_tensor(atoms, relaxed=False).affine[0, 0] > 0  # the affine tensor needs no solve
+    base = elastic_tensor(periodic_atoms(x_n3, box, springs, 0.2), solver="direct").relaxed
+    assert np.allclose(elastic_tensor(atoms, solver=solver).relaxed, base, rtol=0, atol=1e-8 * np.abs(base).max())
 
 
 def test_moduli_of_an_isotropic_tensor():
@@ -368,3 +368,24 @@ def test_an_unstable_stiffness_is_flagged():
     assert moduli(unstable)["K"] < 0
     report = elastic_report(ElasticTensor(affine=stable, relaxed=unstable, stress=np.zeros(6), volume=1.0, D=0.0))
     assert "UNSTABLE: the relaxed stiffness" in report and "the affine" not in report.split("UNSTABLE")[1]
+
+
+def test_cli_solver_choice_and_unstable_line(capsys, tmp_path):
+    """``--solver`` picks the relaxation's solve (the report names who answered); an unstable tensor prints
+    its UNSTABLE line (and no Python warning on top); a bad choice is a usage error."""
+    from ase_msm import cubic_lattice_network
+    from ase_msm.cli import main
+
+    net = cubic_lattice_network((4, 4, 4), pbc=True)
+    path, squeezed = str(tmp_path / "lattice.npz"), str(tmp_path / "squeezed.npz")
+    net.save(path)
+    net.save(squeezed, springs=net.springs.replace(rest_length=net.springs.rest_length_p * 1.3))
+    for solver in ("direct", "iterative"):
+        assert main(["elastic", path, "--solver", solver]) == 0
+        out = capsys.readouterr().out
+        assert f"solver {solver}" in out and "UNSTABLE" not in out
+    assert main(["elastic", squeezed]) == 0
+    captured = capsys.readouterr()
+    assert "UNSTABLE: the relaxed stiffness is not positive definite" in captured.out
+    assert "UnstableTensorWarning" not in captured.err
+    exits_with_usage_error(capsys, ["elastic", path, "--solver", "lu"], "invalid choice: 'lu'")
