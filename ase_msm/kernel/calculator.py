@@ -79,6 +79,7 @@ class MSMCalculator(Calculator):
     _anchors = None  # a periodic table's scaled node positions when last imaged (``geometry.follow_images``)
     _springs_wanted = False  # the next pass stores S_p and L_p (kernel_pass(springs=True))
     threaded = False  # True: forces on numba's threads (benchmarks/peers.py --threads; docs/performance.md)
+    backend = "compiled"  # the kernel backend (forces.BACKENDS) of the next spring arrays built
 
     def __init__(self, springs: "SpringTable | dict", material: "Material | dict | None" = None,
                  D: float | None = None, volume: float | None = None, min_length_ratio: float = 1e-6,
@@ -166,7 +167,7 @@ class MSMCalculator(Calculator):
     def arrays(self) -> SpringArrays:
         """The kernel's arrays for the current parameters, built on first use after a change."""
         if self._arrays is None:
-            self._arrays = SpringArrays(self.springs, self.D)
+            self._arrays = SpringArrays(self.springs, self.D, self.backend)
         return self._arrays
 
     def _volume(self, atoms):

@@ -19,11 +19,13 @@ forces are *not* the gradient of any energy (their Jacobian is not symmetric) an
 is only a report.  Spring vectors come from ``ase_msm.model.geometry`` (free or periodic).
 
 ``KernelPass`` is one evaluation (forces, energy and virial in one call) by the backend
-that ``SpringArrays.backend`` names: "compiled" (the numba loops of ``ase_msm.kernel.compiled``)
-or "reference" (numpy, ``ase_msm.kernel.reference``).  A backend is a module with
-``evaluate(x_n3, cell_33, arrays, collapse, out, threaded)`` that fills the output
-arrays of ``out`` (a KernelPass) and returns (energy, min_p L_p - collapse L0_p, a
-number that is finite iff the inputs and sums were); ``BACKENDS`` lists them, so a new
+that ``SpringArrays.backend`` names: "compiled" (the numba loops of ``ase_msm.kernel.compiled``,
+the default), "simd" (the same in blocks with vectorised square roots and divisions,
+``ase_msm.kernel.simd``) or "reference" (numpy, ``ase_msm.kernel.reference``).  A backend
+is a module with ``evaluate(x_n3, cell_33, arrays, collapse, out, threaded)`` that fills
+the output arrays of ``out`` (a KernelPass) and returns (energy, a number > 0 iff no spring
+has L_p <= collapse L0_p (min_p L_p - collapse L0_p, or +-1), a number that is finite iff
+the inputs and sums were); ``BACKENDS`` lists them, so a new
 one (a GPU kernel, say) is one module and one line here.  The tests check the backends
 against each other.  ``compiled_kernel`` and ``reference_kernel`` give a pass as a
 tuple, raising on non-finite positions.
@@ -38,7 +40,8 @@ import numpy as np
 from ..base.checks import finite_points
 from ..model.geometry import NO_SHIFTS, check_cell, spring_vectors
 
-BACKENDS = {"compiled": "ase_msm.kernel.compiled", "reference": "ase_msm.kernel.reference"}  # name -> module with evaluate()
+BACKENDS = {"compiled": "ase_msm.kernel.compiled", "reference": "ase_msm.kernel.reference",
+            "simd": "ase_msm.kernel.simd"}  # name -> module with evaluate()
 
 
 def _frozen(array, dtype=np.float64):
