@@ -76,7 +76,6 @@ def lammps_relax(scene, ftol):
     Returns (positions, seconds of `minimize`, iterations) or raises ImportError/OSError.
     """
     atoms = scene.fresh()
-    n = len(atoms)
     lmp = open_lammps(scene.springs, atoms.positions, ~scene.network.inner)
     try:
         for command in ["min_style cg", "thermo 0"]:
@@ -84,8 +83,8 @@ def lammps_relax(scene, ftol):
         t = time.perf_counter()
         lmp.command(f"minimize 0.0 {ftol:g} 100000 1000000")
         seconds = time.perf_counter() - t
-        positions = np.ctypeslib.as_array(lmp.gather_atoms("x", 1, 3)).reshape(n, 3).copy()
-        iterations = int(lmp.extract_global("ntimestep"))
+        positions = lmp.gather_positions()
+        iterations = int(lmp.lmp.extract_global("ntimestep"))
     finally:
         lmp.close()
     return positions, seconds, iterations
