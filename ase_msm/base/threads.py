@@ -12,6 +12,14 @@ command line and the scenes run with ``one_blas_thread``.  Library users can do 
         opt.run(fmax=1e-6)
 
 (or set OPENBLAS_NUM_THREADS=1 before numpy is imported).
+
+Force-kernel threads are off by default (``MSMCalculator.threaded = False``, ``KernelPass(...,
+threaded=False)``): they win only on an otherwise idle machine.  The "simd" backend's threaded
+pass colours the spring chunks (chunks two apart write disjoint nodes: no atomics, no private
+force buffers) and the "compiled" one sums private buffers; on the shared 2-core machine of
+docs/performance.md both lost to the serial pass whenever other jobs held the cores (an OpenMP
+barrier waits for a descheduled thread), so no default path uses them.  Turn them on with
+``calc.threaded = True`` where the cores are yours, and measure (``benchmarks/peers.py --threads``).
 """
 import functools
 
