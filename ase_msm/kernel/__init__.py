@@ -1,8 +1,8 @@
 """The kernel layer: forces from positions.
 
 ``forces`` holds the spring arrays, ``KernelPass`` (forces, energy, virial in one pass) and
-the backend registry ``BACKENDS``: ``compiled`` (numba, the default) and ``reference``
-(numpy).  A new backend is one module with ``evaluate()`` and one line in ``BACKENDS``.
+the backend registry ``BACKENDS``: ``compiled`` (numba, the default), ``simd`` (numba in
+blocks with vectorised square roots and divisions) and ``reference`` (numpy).  A new backend is one module with ``evaluate()`` and one line in ``BACKENDS``.
 ``jacobian`` is the linearised forces (Newton, elastic tensor), ``calculator`` the ASE
 calculator over them, ``state`` ASE's change detection.  Imports ``model`` and ``base``.
 """
