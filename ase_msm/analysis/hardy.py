@@ -32,10 +32,15 @@ import numpy as np
 from scipy import sparse
 from scipy.spatial import cKDTree
 
-from ..base.checks import finite_points
+from ..base.checks import finite_points, plain
 from ..kernel.calculator import msm_calculator
 from ..kernel.forces import VOIGT_I, VOIGT_J, virial_rows
-from ..model.geometry import check_cell, nearest_shifts, spring_midpoints, spring_vectors
+from ..model.geometry import (
+    check_cell,
+    nearest_shifts,
+    spring_midpoints,
+    spring_vectors,
+)
 
 RADIUS_FACTOR = 1.5  # the paper's probe radius, 1.5 <L>
 MEASURES = ("small", "green")
@@ -62,7 +67,7 @@ def lens_volume(R, r, d):
     for name, value in (("R", R), ("r", r), ("d", d)):
         bad = ~(np.isfinite(value) & (value >= 0))
         if bad.any():
-            raise ValueError(f"{name}={value[bad].flat[0]!r} must be finite and >= 0")
+            raise ValueError(f"{name}={plain(value[bad].flat[0])} must be finite and >= 0")
     return _lens(R, r, d)
 
 
@@ -82,7 +87,7 @@ def _pairs(pairs_p2, n_nodes):
 def _radius(radius):
     radius = float(radius)
     if not (np.isfinite(radius) and radius > 0):
-        raise ValueError(f"radius={radius!r} must be a finite positive number")
+        raise ValueError(f"radius={plain(radius)} must be a finite positive number")
     return radius
 
 
@@ -121,7 +126,7 @@ def bond_matrix(probes_m3, positions_n3, pairs_p2, radius, chunk=CHUNK, shift_p3
     radius = _radius(radius)
     chunk = int(chunk)
     if chunk < 1:
-        raise ValueError(f"chunk={chunk!r} must be a positive number of probes")
+        raise ValueError(f"chunk={plain(chunk)} must be a positive number of probes")
     box = _periodic_box(shift_p3, cell)
     half_p = 0.5 * np.linalg.norm(spring_vectors(positions, pairs, shift_p3, cell), axis=1)
     if np.any(half_p == 0):

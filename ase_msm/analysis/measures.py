@@ -11,6 +11,8 @@
 """
 import numpy as np
 
+from ..base.checks import plain
+
 
 def balance_score(vector_n3, scale_n, inner_n):
     """The mean over inner nodes with scale_n > 0 of |vector_n| / scale_n (Eq. 20's ratio)."""
@@ -102,7 +104,7 @@ def lateral_poisson(reference_n3, positions_n3, box, middle=1.0 / 3.0):
     centre = 0.5 * float(box[0])
     mid = np.abs(X[:, 0] - centre) <= 0.5 * middle * float(box[0])
     if np.count_nonzero(mid) < 4:
-        raise ValueError(f"middle={middle!r} leaves {np.count_nonzero(mid)} nodes; need at least 4 to fit a strain")
+        raise ValueError(f"middle={plain(middle)} leaves {np.count_nonzero(mid)} nodes; need at least 4 to fit a strain")
     design = np.hstack([X[mid] - X[mid].mean(axis=0), np.ones((np.count_nonzero(mid), 1))])
     G = np.linalg.lstsq(design, u[mid], rcond=None)[0][:3].T  # u_i = G_ij X_j + c_i
     eps_xx, eps_lateral = G[0, 0], 0.5 * (G[1, 1] + G[2, 2])

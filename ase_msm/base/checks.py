@@ -16,6 +16,14 @@ def finite_points(value, name="positions", item="node"):
     return points
 
 
+def plain(value):
+    """``value`` as a message shows it: numpy scalars and arrays as plain Python numbers and
+    lists (1000.0, not np.float64(1000.0)), strings quoted, anything else as repr."""
+    if isinstance(value, (np.generic, np.ndarray)):
+        value = value.tolist()
+    return repr(value)
+
+
 def check_open(name, value, bounds):
     """``value`` as a float inside the open interval ``bounds``; ValueError naming it otherwise."""
     value = float(value)

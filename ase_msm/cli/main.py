@@ -28,6 +28,7 @@ from .args import (
     seed,
     strain,
 )
+from .progress import compile_notice
 from .scene_commands import add_commands as add_scene_commands
 from .tables import elastic_report
 
@@ -119,6 +120,8 @@ def main(argv=None) -> int:
     if args.command == "young" and not args.sweep:
         args.plot = ""  # only the sweep draws
     check_outputs(args.command_parser, args, *args.outputs)
+    if not (getattr(args, "plan", False) or getattr(args, "from_samples", None)):
+        compile_notice(args.quiet)  # a cold numba cache: say so before the first long silence
     try:
         with quiet(args):
             return args.run(args)

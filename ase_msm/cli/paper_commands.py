@@ -10,6 +10,7 @@ from ..scenes.run import run_scene
 from ..scenes.sweep import run_sweep
 from ..tuning.registry import PAPER_VARIANTS as VARIANTS
 from .plots import VARIANT_METRICS, plot_sweep, plot_variants
+from .progress import Progress
 
 CUBE_COLUMNS = [(("kl_score", "S_kL"), "S_kL"), (("hardy_line", "mean_scaled"), "<s22>s"),
                 (("hardy_line", "mean_relaxed"), "<s22>r"), (("strain_line", "Delta_t_relaxed"), "Dt_e22"),
@@ -48,6 +49,7 @@ def cube_table(args):
     """``ase-msm cube``: Section 4's Hardy profiles per rule and seed, with means and spreads."""
     print(f"cube scene (Section 4): K={args.K}, nu={args.nu}, strain {args.strain}, seeds {args.seeds}")
     print(f"{'rule':>4} {'seed':>4} " + " ".join(f"{label:>8}" for _, label in CUBE_COLUMNS) + f" {'t_relax':>7}")
+    progress = Progress(len(args.rules) * len(args.seeds), "ase-msm cube", quiet=args.quiet)
     for rule in args.rules:
         rows = []
         for seed in args.seeds:
@@ -56,8 +58,11 @@ def cube_table(args):
             report = run_scene(scene)
             _db_row(args, report, f"{rule} const", seed)
             rows.append([metric(report, path) for path, _ in CUBE_COLUMNS])
+            progress.clear()
             print(f"{rule:>4} {seed:4d} " + " ".join(f"{v:8.4f}" for v in rows[-1])
-                  + f" {report['times']['relax']:7.2f}")
+                  + f" {report['times']['relax']:7.2f}", flush=True)
+            progress.advance(note=f"{rule} const, seed {seed}")
+        progress.close()
         if len(rows) > 1:
             rows = np.array(rows)
             print(f"{rule:>4} mean " + " ".join(f"{v:8.4f}" for v in rows.mean(0)))
@@ -77,16 +82,20 @@ def variants_table(args):
     print(f"{'variant':>9} {'seed':>4} {'S_kL':>8} " + " ".join(f"{m[1][:13]:>13}" for m in VARIANT_METRICS)
           + f" {'t_tune s':>8} {'t_relax s':>9}")
     by_seed = []
-    for seed in args.seeds:
-        raw, scene = swept(cube(seed, outputs=("kl_score", "hardy_line", "strain_line")),
-                            {"stiffness.variant": list(VARIANTS)})
-        reports = {point["stiffness.variant"]: r for point, r in run_sweep(raw, scene)}
-        by_seed.append(reports)
-        for name, r in reports.items():
-            _db_row(args, r, name, seed)
-            print(f"{name:>9} {seed:4d} {metric(r, ('kl_score', 'S_kL')):8.5f} "
-                  + " ".join(f"{metric(r, m[0]):13.5f}" for m in VARIANT_METRICS)
-                  + f" {_tuning_time(r):8.3f} {r['times']['relax']:9.2f}")
+    with Progress(len(args.seeds) * len(VARIANTS), "ase-msm variants", quiet=args.quiet) as progress:
+        for seed in args.seeds:
+            raw, scene = swept(cube(seed, outputs=("kl_score", "hardy_line", "strain_line")),
+                                {"stiffness.variant": list(VARIANTS)})
+
+            def finished(point, r, done, total, seed=seed):
+                name = point["stiffness.variant"]
+                _db_row(args, r, name, seed)
+                progress.clear()
+                print(f"{name:>9} {seed:4d} {metric(r, ('kl_score', 'S_kL')):8.5f} "
+                      + " ".join(f"{metric(r, m[0]):13.5f}" for m in VARIANT_METRICS)
+                      + f" {_tuning_time(r):8.3f} {r['times']['relax']:9.2f}", flush=True)  # as each finishes
+                progress.advance(note=f"{name}, seed {seed}")
+            by_seed.append({point["stiffness.variant"]: r for point, r in run_sweep(raw, scene, on_result=finished)})
     if len(by_seed) > 1:
         for name in by_seed[0]:
             values = np.array([[metric(r[name], m[0]) for m in VARIANT_METRICS] for r in by_seed])
@@ -108,31 +117,41 @@ def young_table(args):
     if args.sweep:
         sweep = {"network.cutoff": list(CUTOFFS), **sweep}
     raw, scene = swept(block(args.seed, nu=args.nu, strain=args.strain, outputs=("young",)), sweep)
-    results = run_sweep(raw, scene)
-    if not args.sweep:
-        net = results[0][1]["network"]
-        print(f"Network({net['nodes']} nodes, {net['springs']} springs, {net['S']:.2f} springs per inner node)")
-        print(f"{'variant':>9} {'E Eq.24':>8} {'E/E_th':>7} {'F/A E/E_th':>10} {'t s':>6}")
-        for point, r in results:
-            _db_row(args, r, point["stiffness.variant"], args.seed)
-            y = r["metrics"]["young"]
-            print(f"{point['stiffness.variant']:>9} {y['E']:8.2f} {y['E_ratio']:7.4f} {y['E_plain_ratio']:10.4f} "
-                  f"{_tuning_time(r) + r['times']['relax']:6.2f}")
-        return 0
+    n_points = len(CUTOFFS) * len(VARIANTS) if args.sweep else len(VARIANTS)
+    if args.sweep:
+        print(f"{'cutoff':>6} {'<S>':>6} {'variant':>9} {'E/E_th':>7} {'F/A':>7} {'t s':>6}")
     rows = []
-    print(f"{'cutoff':>6} {'<S>':>6} {'variant':>9} {'E/E_th':>7} {'F/A':>7} {'t s':>6}")
-    for point, r in results:
-        cutoff, name = point["network.cutoff"], point["stiffness.variant"]
-        if "failed" in r:
-            print(f"{cutoff:6.3f} {'':>6} {name:>9}  failed: {r['failed'][:90]}")
-            continue
-        _db_row(args, r, name, args.seed)
-        y, S = r["metrics"]["young"], r["network"]["S"]
-        rows.append(dict(S=S, variant=name, ratio=y["E_ratio"]))
-        print(f"{cutoff:6.3f} {S:6.2f} {name:>9} {y['E_ratio']:7.4f} {y['E_plain_ratio']:7.4f} "
-              f"{_tuning_time(r) + r['times']['relax']:6.2f}" + ("" if r["relaxation"]["converged"] else
-                                                                 "  not converged"))
+
+    def finished(point, r, done, total):
+        progress.clear()
+        name = point["stiffness.variant"]
+        if not args.sweep:
+            if done == 1:
+                net = r["network"]
+                print(f"Network({net['nodes']} nodes, {net['springs']} springs, {net['S']:.2f} springs per inner "
+                      "node)")
+                print(f"{'variant':>9} {'E Eq.24':>8} {'E/E_th':>7} {'F/A E/E_th':>10} {'t s':>6}")
+            _db_row(args, r, name, args.seed)
+            y = r["metrics"]["young"]
+            print(f"{name:>9} {y['E']:8.2f} {y['E_ratio']:7.4f} {y['E_plain_ratio']:10.4f} "
+                  f"{_tuning_time(r) + r['times']['relax']:6.2f}", flush=True)
+        elif "failed" in r:
+            print(f"{point['network.cutoff']:6.3f} {'':>6} {name:>9}  failed: {r['failed'][:90]}", flush=True)
+        else:
+            _db_row(args, r, name, args.seed)
+            y, S = r["metrics"]["young"], r["network"]["S"]
+            rows.append(dict(S=S, variant=name, ratio=y["E_ratio"]))
+            print(f"{point['network.cutoff']:6.3f} {S:6.2f} {name:>9} {y['E_ratio']:7.4f} {y['E_plain_ratio']:7.4f} "
+                  f"{_tuning_time(r) + r['times']['relax']:6.2f}" + ("" if r["relaxation"]["converged"] else
+                                                                     "  not converged"), flush=True)
+        progress.advance(note=", ".join(f"{k.split('.')[-1]} {v}" for k, v in point.items()))
+
+    with Progress(n_points, "ase-msm young", quiet=args.quiet) as progress:
+        run_sweep(raw, scene, on_result=finished)
+    if not args.sweep:
+        return 0
     if args.plot:
-        plot_sweep(rows, args.plot, args.overwrite)
+        plot_sweep(rows, args.plot, args.overwrite, title=f"Figure 14: block {' x '.join(f'{b:g}' for b in BLOCK)} Å, "
+                   f"nu = {args.nu:g}, strain {args.strain:g} along x, seed {args.seed}")
         print(f"wrote {args.plot}")
     return 0

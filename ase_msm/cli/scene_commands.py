@@ -8,8 +8,9 @@ import contextlib
 import json
 import sys
 
-from ..scenes.plan import describe, sweep_seconds
-from .args import seed
+from ..scenes.plan import describe, peak_memory, sweep_seconds
+from .args import positive_float, seed
+from .progress import Progress
 from .tables import scene_report
 
 
@@ -17,13 +18,17 @@ def add_commands(sub, subcommand):
     """Register ``run`` and ``pareto`` on the ``ase-msm`` subparsers."""
     run = subcommand(sub, "run", "run a scene file (TOML): only the effects its outputs need", run_command,
                      ("json",))
-    run.add_argument("scene", help="scene file, e.g. examples/scenes/cube.toml")
-    run.add_argument("--json", metavar="FILE", help="write the report (effects, times, metrics) as JSON")
+    run.add_argument("scene", help="scene file, e.g. examples/scenes/cube.toml; or a JSON report (REPORT.json) or "
+                     "a database row (results.db@ID) to rerun the scene it holds")
+    run.add_argument("--json", metavar="FILE", help="write the report (effects, times, metrics, the resolved scene, "
+                     "overrides, seeds, versions) as JSON; `ase-msm run FILE` reruns it")
     run.add_argument("--outputs", dest="output_names", metavar="A,B,...",
                      help="comma-separated outputs replacing the scene's list")
     run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="override a field by its dotted TOML path, e.g. material.nu=0.4 (repeatable)")
-    run.add_argument("--plan", action="store_true", help="print what would be computed and its cost; run nothing")
+    run.add_argument("--plan", action="store_true", help="print what would be computed, its time and peak memory; "
+                     "run nothing")
+    add_memory_limit(run)
     pareto = subcommand(sub, "pareto", "what accuracy costs in time: the grid of knobs, Pareto fronts marked",
                         pareto_command, ("csv", "plot", "samples"))
     pareto.add_argument("--quick", action="store_true", help="a small grid (about a minute)")
@@ -32,17 +37,28 @@ def add_commands(sub, subcommand):
     pareto.add_argument("--plot", metavar="FILE", help="plot each measure against time, fronts drawn (PNG)")
     pareto.add_argument("--samples", metavar="FILE", help="write one JSON line per scene run as it finishes")
     pareto.add_argument("--from-samples", metavar="FILE", help="build the table from a samples file; run nothing")
+    pareto.add_argument("--plan", action="store_true", help="print the grid's size, time and peak memory; run nothing")
+
+
+def add_memory_limit(parser):
+    """``--memory-limit GB``: the scene key ``limits.memory_gb`` (a run is refused when its
+    estimated peak exceeds the free memory, or this limit when given)."""
+    parser.add_argument("--memory-limit", type=positive_float, metavar="GB",
+                        help="run even if the estimated peak memory exceeds the free memory, up to GB "
+                             "(the scene key limits.memory_gb)")
 
 
 def write_state(db, report):
     """One ase.db row (``ase_msm.io.results``) for a scene report's final state."""
     from ..io.results import write_row
 
+    from ..scenes.provenance import for_row
+
     state, scene = report["state"], report["scene"]
     calibrated = state.get("D") is not None  # elastic-tune: the row's calculator has the calibrated D
     write_row(db, state["network"], state["springs"], state["atoms"], material=None if calibrated else state["material"],
               D=state["D"] if calibrated else None, scene=scene,
-              variant=report.get("variant"), seed=report.get("seed"),
+              variant=report.get("variant"), seed=report.get("seed"), provenance=for_row(report),
               metrics=dict(report["metrics"], **report.get("relaxation", {}),
                            times={k.replace(" ", "_").replace("-", "_"): v for k, v in report["times"].items()}))
 
@@ -61,8 +77,9 @@ def run_command(args):
         parser.error(f"--outputs {names!r} names no output; give at least one, e.g. --outputs bulk_stress")
     if args.plan and args.json:
         parser.error("--plan runs nothing, so --json would have no report to write; drop one of them")
+    sets = list(args.set) + ([f"limits.memory_gb={args.memory_limit}"] if args.memory_limit else [])
     try:
-        raw, scene = load_scene(args.scene, args.set, outputs)
+        raw, scene = load_scene(args.scene, sets, outputs)
         if args.plan:
             points = sweep_points(raw, scene, args.scene)
             print(f"{len(points)} scene(s)" + (f" over the sweep {list(scene.sweep)}" if scene.sweep else ""))
@@ -72,20 +89,30 @@ def run_command(args):
                 print(f"... and {len(points) - 3} more like these")
             if len(points) > 1:
                 print(f"sweep total ~{sweep_seconds([sub for _, sub in points]):.3f} s (networks, tables, tunings and "
-                      "relaxations that points share counted once)")
+                      "relaxations that points share counted once); peak memory "
+                      f"~{max(peak_memory(sub) for _, sub in points) / 1e9:.3f} GB")
             return 0
         log = None if args.quiet else sys.stdout
+        given = dict(source=args.scene, overrides=list(args.set), outputs=outputs, memory_limit=args.memory_limit,
+                     scene=scene.to_dict())
         if scene.sweep:
-            results = run_sweep(raw, scene, args.scene, log, args.overwrite)
+            total = len(sweep_points(raw, scene, args.scene))
+            with Progress(total, f"ase-msm run {args.scene}", quiet=args.quiet) as progress:
+                def finished(point, report, done, total):
+                    report["input"] = given
+                    progress.clear()
+                    print(scene_report(report, point), flush=True)  # each point's report as it finishes
+                    progress.advance(note=report["scene"])
+                results = run_sweep(raw, scene, args.scene, log, args.overwrite, on_result=finished)
         else:
-            results = [({}, run_scene(scene, log, overwrite=args.overwrite))]
+            results = [({}, dict(run_scene(scene, log, overwrite=args.overwrite), input=given))]
+            print(scene_report(results[0][1]))
     except (SceneError, FileExistsError) as error:
         parser.error(str(error))
     except (ConvergenceError, SpringCollapseError) as error:  # the physics failed, not the command line
         print(f"ase-msm run: {args.scene}: {type(error).__name__}: {error}", file=sys.stderr)
         return 1
     for point, report in results:
-        print(scene_report(report, point))
         if args.db and "state" in report:
             write_state(args.db, dict(report, variant=scene_of(raw, point, "stiffness.variant"),
                                       seed=scene_of(raw, point, "network.seed")))
@@ -123,10 +150,21 @@ def pareto_command(args):
         if not rows:
             parser.error(f"--from-samples {args.from_samples}: no setting has both a cube and a block sample")
     else:
-        on_report = None if not args.db else lambda report: write_state(args.db, report)
-        with open(args.samples, "w") if args.samples else contextlib.nullcontext() as samples:
-            rows = pareto_rows(quick=args.quick, logfile=None if args.quiet else sys.stdout, samples_file=samples,
-                               grid=dict(seeds=tuple(args.seeds)) if args.seeds else None, on_report=on_report)
+        from ..scenes.pareto import grid_scenes
+
+        grid = dict(seeds=tuple(args.seeds)) if args.seeds else None
+        scenes = grid_scenes(args.quick, grid)
+        if args.plan:
+            return pareto_plan(scenes)
+        with open(args.samples, "w") if args.samples else contextlib.nullcontext() as samples, \
+                Progress(len(scenes), "ase-msm pareto", quiet=args.quiet) as progress:
+            def finished(report, sample):
+                if args.db and sample is not None:
+                    write_state(args.db, report)
+                progress.clear()
+                print(sample_line(report, sample), flush=True)  # each scene run as it finishes
+                progress.advance(note=report["scene"])
+            rows = pareto_rows(quick=args.quick, logfile=None, samples_file=samples, grid=grid, on_report=finished)
     print(format_table(rows))
     if args.csv:
         write_csv(rows, args.csv, args.overwrite)
@@ -134,4 +172,30 @@ def pareto_command(args):
     if args.plot:
         plot_pareto(rows, args.plot, args.overwrite)
         print(f"wrote {args.plot}")
+    return 0
+
+
+def sample_line(report, sample):
+    """One scene run of the Pareto grid: its name, measures and CPU seconds."""
+    if sample is None:
+        return f"  {report['scene']}: failed: {report['failed'][:100]}"
+    values = "  ".join(f"{k} {v:.4g}" for k, v in sample["values"].items())
+    return f"  {report['scene']:<42} {values}  cpu {sum(sample['stages'].values()):.2f} s"
+
+
+def pareto_plan(scenes):
+    """``pareto --plan``: the grid's size, its estimated time (shared effects counted once
+    per network and material, as the run shares them) and peak memory."""
+    from ..base.memory import free_memory, gigabytes
+    from ..scenes.plan import estimate
+
+    seen, seconds = {}, 0.0
+    for group, kind, scene, _ in scenes:
+        seconds += sum(t for _, t in estimate(scene, seen.setdefault((group, kind), set())))
+    groups = {group for group, _, _, _ in scenes}
+    peak = max(peak_memory(scene) for _, _, scene, _ in scenes)
+    print(f"pareto grid: {len(scenes)} scene runs ({sum(k == 'cube' for _, k, _, _ in scenes)} cube, "
+          f"{sum(k == 'block' for _, k, _, _ in scenes)} block) over {len(groups)} (seed, cutoff, nu) groups")
+    print(f"estimated time ~{seconds:.0f} s ({seconds / 60:.1f} min; networks, tunings and relaxations shared within a "
+          f"group counted once); peak memory ~{peak / 1e9:.2f} GB ({gigabytes(free_memory())} free now)")
     return 0

@@ -1,5 +1,6 @@
 """The printed tables: a scene's report, the Pareto grid, the elastic tensor."""
 from ..analysis.elastic import moduli
+from ..scenes.pareto import HEADLINE
 
 
 def scene_report(report, point=None):
@@ -34,8 +35,9 @@ COLUMNS = [("variant", "{:>9}"), ("cutoff", "{:6.3f}"), ("radius", "{:4.1f}"), (
 
 
 def format_table(rows, markdown=False):
-    """The rows as a text (or markdown) table; '*' marks a row on at least one Pareto front,
-    the last column names those fronts.  Values are means over the seeds."""
+    """The rows as a text (or markdown) table; '*' marks a row on the front of a headline
+    measure (``pareto.HEADLINE``: the cube's stress error, the block's E error against time),
+    the last column names every front the row is on.  Values are means over the seeds."""
     head = [name for name, _ in COLUMNS] + ["front"]
     lines = []
     if markdown:
@@ -48,7 +50,7 @@ def format_table(rows, markdown=False):
         if markdown:
             lines.append("| " + " | ".join(cells + [front]) + " |")
         else:
-            lines.append(("*" if front else " ") + " ".join(cells) + "  " + front)
+            lines.append(("*" if set(row["front"]) & set(HEADLINE) else " ") + " ".join(cells) + "  " + front)
     return "\n".join(lines)
 
 

@@ -27,7 +27,9 @@ A row holds
     ase.db reserves or that are element symbols (``fmax``, ``S``) get a ``metric_``
     prefix; arrays and lists of numbers go to ``data["arrays"]``; other objects are left out;
   * ``data``: the spring table (``pairs``, ``stiffness``, ``rest_length``, ``n_nodes``) and
-    the network (``reference_positions``, ``inner``, ``box``, ``cutoff``).
+    the network (``reference_positions``, ``inner``, ``box``, ``cutoff``), and with
+    ``provenance`` what made the row (a scene run's resolved scene, overrides, seeds and
+    versions: ``ase-msm run results.db@ID`` reruns it).
 
 Each row is written in its own transaction (``with db:``): a run that fails or is
 interrupted leaves the database readable, holding the rows of the states that finished.
@@ -79,8 +81,12 @@ def flat_metrics(metrics: dict, prefix: str = "") -> tuple[dict, dict]:
 
 def write_row(db, network: Network, springs: SpringTable, atoms: Atoms, material: Material | None = None,
               D: float | None = None, scene: str | None = None, variant: str | None = None,
-              seed: int | None = None, metrics: dict | None = None) -> int:
+              seed: int | None = None, metrics: dict | None = None, provenance: dict | None = None) -> int:
     """Write the state ``atoms`` of ``network`` with ``springs`` as one row; returns its id.
+
+    ``provenance``: what the row was made with (a scene run's resolved scene, overrides,
+    seeds and versions), kept whole in ``data["provenance"]`` (``read_provenance``); its
+    ``versions["ase_msm"]`` also becomes the key ``ase_msm_version``.
 
     Give ``material`` or ``D`` (default: those of ``atoms.calc`` if it is an
     MSMCalculator, whose ``volume`` is kept in any case).  The energy, forces and stress are evaluated here with a fresh
@@ -114,11 +120,27 @@ def write_row(db, network: Network, springs: SpringTable, atoms: Atoms, material
     pairs.update(extra)
     data = dict(springs.todict(), reference_positions=network.positions, inner=network.inner,
                 box=network.box, cutoff=network.cutoff, arrays=arrays)
+    if provenance is not None:
+        data["provenance"] = provenance
+        if "ase_msm" in provenance.get("versions", {}):
+            pairs["ase_msm_version"] = provenance["versions"]["ase_msm"]
     db = _database(db)
     if getattr(db, "connection", None) is not None:  # already inside the caller's transaction
         return db.write(state, key_value_pairs=pairs, data=data)
     with db:
         return db.write(state, key_value_pairs=pairs, data=data)
+
+
+def read_provenance(db, row_id: int) -> dict:
+    """The ``provenance`` dict that ``write_row`` stored in row ``row_id`` (ValueError if none)."""
+    db = _database(db)
+    try:
+        row = db.get(id=int(row_id))
+    except KeyError:
+        raise ValueError(f"{db.filename} has no row {row_id}") from None
+    if "provenance" not in row.data:
+        raise ValueError(f"row {row_id} of {db.filename} holds no provenance (written without a scene run)")
+    return row.data["provenance"]
 
 
 def read_row(db, selection=None, **query) -> tuple[Network, SpringTable, Atoms]:

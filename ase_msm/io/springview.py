@@ -24,7 +24,7 @@ from ase.calculators.singlepoint import SinglePointCalculator
 
 from ..analysis.hardy import von_mises
 from ..base.atomic import PathLike, check_fresh, write_atomically, write_frames
-from ..base.checks import finite_points
+from ..base.checks import finite_points, plain
 from ..kernel.calculator import msm_calculator
 from ..kernel.forces import VOIGT_I, VOIGT_J
 
@@ -93,13 +93,13 @@ def slab_springs(atoms: Atoms, axis: int = 2, slab: float | tuple[float, float] 
     if np.ndim(slab) == 0:
         thickness = float(slab)
         if not (np.isfinite(thickness) and thickness > 0):
-            raise ValueError(f"slab={slab!r}: a thickness must be finite and positive")
+            raise ValueError(f"slab={plain(slab)}: a thickness must be finite and positive")
         centre = 0.5 * (x[:, axis].min() + x[:, axis].max())
         lo, hi = centre - thickness / 2, centre + thickness / 2
     else:
         lo, hi = (float(v) for v in slab)
         if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-            raise ValueError(f"slab={slab!r}: need finite lo < hi")
+            raise ValueError(f"slab={plain(slab)}: need finite lo < hi")
     select_p = (mid_p >= lo) & (mid_p <= hi)
     if not select_p.any():
         raise ValueError(f"no spring has its midpoint in the slab {lo:.4g} <= {'xyz'[axis]} <= {hi:.4g}")

@@ -22,6 +22,7 @@ from ..base.checks import check_open, check_positive
 from ..model.geometry import follow_images
 from ..model.material import D_RANGE, Material
 from ..model.springs import SpringTable
+from .drivers import check_driver
 from .forces import BACKENDS, KernelPass, SpringArrays, spring_virials
 from .jacobian import Linearisation
 from .state import snapshot, system_changes
@@ -81,6 +82,7 @@ class MSMCalculator(Calculator):
     _pass = None  # the last KernelPass, valid for self.atoms
     _anchors = None  # a periodic table's scaled node positions when last imaged (``geometry.follow_images``)
     _springs_wanted = False  # the next pass stores S_p and L_p (kernel_pass(springs=True))
+    _callers = None  # calling chains already checked for an unsuitable ASE driver (``ase_msm.kernel.drivers``)
     threaded = False  # True: forces on numba's threads (benchmarks/peers.py --threads; docs/performance.md)
 
     def __init__(self, springs: "SpringTable | dict", material: "Material | dict | None" = None,
@@ -207,6 +209,9 @@ class MSMCalculator(Calculator):
     def calculate(self, atoms=None, properties=("energy",), system_changes=all_changes):
         """One compiled pass gives energy, forces and (with a volume) stress; ``stresses``
         asks for the per-node variant.  Results stay valid until the atoms change."""
+        if self._callers is None:
+            self._callers = set()
+        check_driver(self, self.atoms if atoms is None else atoms, self._callers)  # MD / line search / BFGS: a warning
         if atoms is not None:
             self.atoms = snapshot(self.atoms, atoms, [] if self.ignored_changes else system_changes)
         node_virials = "stresses" in properties
@@ -245,8 +250,9 @@ class MSMCalculator(Calculator):
             L_p = last.L_p
             p = int(np.argmin(L_p / self.arrays.L0_p))
             raise SpringCollapseError(
-                f"spring {p} (nodes {tuple(self.springs.pairs_p2[p].tolist())}) has length {L_p[p]:.3g}, "
-                f"{L_p[p] / self.arrays.L0_p[p]:.3g} of its rest length; below min_length_ratio={self.min_length_ratio}")
+                f"spring {p} (nodes {tuple(self.springs.pairs_p2[p].tolist())}) has collapsed: length {L_p[p]:.3g} Å "
+                f"against a rest length of {self.arrays.L0_p[p]:.3g} Å (ratio {L_p[p] / self.arrays.L0_p[p]:.3g}, below "
+                f"min_length_ratio = {self.min_length_ratio:g})")
         self._pass = last
         return last
 

@@ -14,7 +14,7 @@ from ase import Atoms
 from ase.constraints import FixAtoms
 
 from ..base.atomic import write_atomically
-from ..base.checks import check_box, check_open, finite_points
+from ..base.checks import check_box, check_open, finite_points, plain
 from .material import D_RANGE
 from .pairs import check_periodic_cutoff, pairs_within, periodic_pairs_within
 from .rsa import random_points
@@ -208,7 +208,7 @@ def random_network(box=(10.0, 10.0, 10.0), min_dist: float = 0.46, cutoff: float
     """
     min_dist, cutoff = float(min_dist), float(cutoff)
     if not (np.isfinite(cutoff) and cutoff > min_dist):
-        raise ValueError(f"cutoff={cutoff!r} must be larger than min_dist={min_dist!r}")
+        raise ValueError(f"cutoff={plain(cutoff)} must be larger than min_dist={plain(min_dist)}")
     if pbc:
         check_periodic_cutoff(cutoff, box)
     positions = spatial_order(random_points(box, min_dist, seed, max_rejections, attempts, pbc), cutoff)
@@ -231,7 +231,7 @@ def cubic_lattice_network(shape=(10, 10, 10), spacing: float = 1.0, pbc: bool = 
         raise ValueError(f"shape={tuple(shape)} must be three positive integers")
     spacing = float(spacing)
     if not (np.isfinite(spacing) and spacing > 0):
-        raise ValueError(f"spacing={spacing!r} must be a finite positive number")
+        raise ValueError(f"spacing={plain(spacing)} must be a finite positive number")
     grid = np.stack(np.meshgrid(*[np.arange(s) for s in shape], indexing="ij"), axis=-1).reshape(-1, 3)
     positions = (grid + 0.5) * spacing
     box = shape * spacing

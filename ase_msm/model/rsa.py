@@ -24,7 +24,7 @@ draws the same candidates and decisions as before the periodic option existed.
 import numba
 import numpy as np
 
-from ..base.checks import check_box
+from ..base.checks import check_box, plain
 
 # RSA time that gives the paper cube (box 10^3, min_dist 0.46) the node count of the paper's rule
 # (10^4 consecutive rejections): seeds 1-8 give 6,932 +- 74 nodes under that rule, 6,934 +- 37 here
@@ -173,7 +173,7 @@ def swept_points(box, min_dist, attempts, seed=0, pbc=False):
     box, min_dist = check_box(box), _check_min_dist(min_dist)
     attempts = float(attempts)
     if not (np.isfinite(attempts) and 0 < attempts <= 1e5):
-        raise ValueError(f"attempts={attempts!r} must be a number in (0, 1e5]")
+        raise ValueError(f"attempts={plain(attempts)} must be a number in (0, 1e5]")
     if pbc:
         _check_periodic_box(box, min_dist)
     cell_3, shape = _grid(box, min_dist, pbc)
@@ -185,7 +185,7 @@ def swept_points(box, min_dist, attempts, seed=0, pbc=False):
 def _check_min_dist(min_dist):
     min_dist = float(min_dist)
     if not (np.isfinite(min_dist) and min_dist > 0):
-        raise ValueError(f"min_dist={min_dist!r} must be a finite positive number")
+        raise ValueError(f"min_dist={plain(min_dist)} must be a finite positive number")
     return min_dist
 
 
@@ -207,7 +207,7 @@ def random_points(box, min_dist, seed=0, max_rejections=10_000, attempts=None, p
     if attempts is not None:
         return swept_points(box, min_dist, attempts, seed, pbc)
     if int(max_rejections) < 1:
-        raise ValueError(f"max_rejections={max_rejections!r} must be >= 1")
+        raise ValueError(f"max_rejections={plain(max_rejections)} must be >= 1")
     if pbc:
         _check_periodic_box(box, min_dist)
     # no more points than spheres of radius min_dist/2 fit in the grown box (packing bound)

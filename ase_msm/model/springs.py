@@ -5,6 +5,7 @@ edits one in place (the arrays are read-only).
 """
 import numpy as np
 
+from ..base.checks import plain
 from .geometry import SHIFT_DTYPE, spring_midpoints, spring_vectors
 
 RULES = ("k", "kL")
@@ -167,7 +168,7 @@ class SpringTable:
             raise ValueError(f"rule={rule!r}; choose one of {RULES}")
         volume = float(volume) if volume is not None else np.nan
         if not (np.isfinite(volume) and volume > 0):
-            raise ValueError(f"volume={volume!r} must be a finite positive number")
+            raise ValueError(f"volume={plain(volume)} must be a finite positive number")
         lengths = self.rest_length_p if select_p is None else self.rest_length_p[select_p]
         if len(lengths) == 0:
             raise ValueError("no springs selected for Eq. 15")

@@ -39,6 +39,7 @@ MEASURES = [("Dt_e22", "cube", ("strain_line", "Delta_t_relaxed"), abs),
             ("E_ratio", "block", ("young", "E_ratio"), lambda v: abs(v - 1)),
             ("nu_err", "block", ("poisson", "error"), abs),
             ("fmax_block", "block", lambda r: r["relaxation"]["fmax"], abs)]
+HEADLINE = ("Dt_s22", "E_ratio")  # the star of the table: on the front of the cube's stress or the block's E error
 STAGES = ("network", "tuning", "relax", "hardy", "measure")
 
 
@@ -73,6 +74,20 @@ def _value(report, where):
     return where(report) if callable(where) else report["metrics"][where[0]][where[1]]
 
 
+def grid_scenes(quick=False, grid=None):
+    """[(group, kind, scene, knobs)] in run order: ``group`` (seed, cutoff, nu) and ``kind``
+    (cube or block) share one cache (network, tuning, relaxation); ``grid`` as in ``pareto_rows``."""
+    grid = {**BOXES, **(QUICK if quick else FULL), **(grid or {})}
+    out = []
+    for seed, cutoff, nu in itertools.product(grid["seeds"], grid["cutoffs"], grid["nus"]):
+        for kind in ("cube", "block"):
+            for variant, (solver, fmax), radius in itertools.product(grid["variants"], grid["solvers"],
+                                                                     grid["radii"] if kind == "cube" else [None]):
+                scene = _scene(kind, grid[f"{kind}_box"], seed, variant, cutoff, radius or 1.5, solver, fmax, nu)
+                out.append(((seed, cutoff, nu), kind, scene, [variant, cutoff, radius, solver, fmax, nu]))
+    return out
+
+
 @one_blas_thread  # BLAS pinned to one thread around the numba work (ase_msm.base.threads)
 def pareto_rows(quick=False, logfile=None, grid=None, samples_file=None, on_report=None):
     """The grid's rows (``grid`` overrides keys of FULL / QUICK / BOXES): knobs, then
@@ -80,35 +95,39 @@ def pareto_rows(quick=False, logfile=None, grid=None, samples_file=None, on_repo
     ``t_cube``, ``t_block``, ``t_total`` and ``front`` (the measures for which the row is
     Pareto-optimal against its scene's time).  ``samples_file``: an open text file that gets
     one JSON line per scene run as it finishes (``rows_from_samples`` reads them back);
-    ``on_report(report)`` sees every scene's report (e.g. to write a database row)."""
-    grid = {**BOXES, **(QUICK if quick else FULL), **(grid or {})}
-    samples = []
+    ``on_report(report, sample)`` sees every scene's report and its sample as it finishes
+    (``sample`` None when the run failed: e.g. to write a database row, to print it)."""
+    radii = {**(QUICK if quick else FULL), **(grid or {})}["radii"]
+    samples, caches = [], {}
     t0 = time.perf_counter()
-    groups = list(itertools.product(grid["seeds"], grid["cutoffs"], grid["nus"]))
-    for i, (seed, cutoff, nu) in enumerate(groups):
-        for kind in ("cube", "block"):
-            cache = {}  # shared by the rows of one network and material: no repeated build, tuning, relaxation
-            for variant, (solver, fmax), radius in itertools.product(grid["variants"], grid["solvers"],
-                                                                     grid["radii"] if kind == "cube" else [None]):
-                scene = _scene(kind, grid[f"{kind}_box"], seed, variant, cutoff, radius or 1.5, solver, fmax, nu)
-                try:
-                    report = run_scene(scene, cache=cache)
-                except ConvergenceError as error:  # the setting gets no row; the run goes on
-                    if logfile is not None:
-                        logfile.write(f"pareto: {scene.name}: failed: {error}\n")
-                    continue
-                if on_report is not None:
-                    on_report(report)
-                sample = _sample(report, kind, seed, [variant, cutoff, radius, solver, fmax, nu])
-                samples.append(sample)
-                if samples_file is not None:
-                    samples_file.write(json.dumps(sample) + "\n")
-                    samples_file.flush()
-        if logfile is not None:
-            logfile.write(f"pareto: {time.strftime('%H:%M:%S')} group {i + 1}/{len(groups)} (seed {seed}, cutoff "
-                          f"{cutoff}, nu {nu}) done, {time.perf_counter() - t0:.1f} s\n")
-            logfile.flush()
-    return rows_from_samples(samples, grid["radii"])
+    scenes = grid_scenes(quick, grid)
+    groups = list(dict.fromkeys(group for group, _, _, _ in scenes))
+    for n, (group, kind, scene, knobs) in enumerate(scenes):
+        cache = caches.setdefault((group, kind), {})  # one network and material: no repeated build, tuning, relaxation
+        try:
+            report = run_scene(scene, cache=cache)
+        except ConvergenceError as error:  # the setting gets no row; the run goes on
+            if logfile is not None:
+                logfile.write(f"pareto: {scene.name}: failed: {error}\n")
+            if on_report is not None:
+                on_report(dict(scene=scene.name, failed=str(error)), None)
+            continue
+        sample = _sample(report, kind, group[0], knobs)
+        if on_report is not None:
+            on_report(report, sample)
+        samples.append(sample)
+        if samples_file is not None:
+            samples_file.write(json.dumps(sample) + "\n")
+            samples_file.flush()
+        last_of_group = n + 1 == len(scenes) or scenes[n + 1][0] != group
+        if last_of_group:
+            caches = {}
+            if logfile is not None:
+                seed, cutoff, nu = group
+                logfile.write(f"pareto: {time.strftime('%H:%M:%S')} group {groups.index(group) + 1}/{len(groups)} "
+                              f"(seed {seed}, cutoff {cutoff}, nu {nu}) done, {time.perf_counter() - t0:.1f} s\n")
+                logfile.flush()
+    return rows_from_samples(samples, radii)
 
 
 def _sample(report, kind, seed, knobs):

@@ -7,10 +7,15 @@ import json
 
 import numpy as np
 
+from ..base.memory import free_memory, gigabytes
 from ..tuning.registry import VARIANTS
 from .effects import EFFECTS
 from .outputs import OUTPUTS, loaded
-from .spec import material_of
+from .spec import SceneError, material_of
+
+
+class MemoryLimitError(SceneError):
+    """A scene whose estimated peak memory exceeds what it may use (the message has both figures)."""
 
 CUBE_SPRINGS = 54_000  # the paper cube, on which EFFECTS' seconds were measured
 # the relaxation on the paper cube by solver (seconds), and its growth ~ springs^GROWTH
@@ -97,6 +102,57 @@ def estimate(scene, seen=None):
     return rows
 
 
+# Peak memory: the interpreter with numpy, scipy, ase and the compiled kernels loaded
+# (BASE_BYTES; matplotlib adds PLOT_BYTES for an output that draws), plus bytes per spring
+# at the peak of each effect (the network, its table and the atoms alive then included),
+# fitted to the peak RSS of fresh processes on the example scenes at two sizes
+# (``benchmarks/bench_memory.py``; the table is in docs/scenes.md) and, for the network and
+# the Newton relaxation, to docs/scale.md's 12M-spring peak (226 B per spring).  An effect
+# not listed holds no more than the network does.
+BASE_BYTES = 230e6
+PLOT_BYTES = 60e6
+BYTES_PER_SPRING = {"network": 200.0, "tuning kL-tune": 400.0, "tuning ikL-tune": 1500.0,
+                    "tuning elastic-tune": 1500.0, "elastic": 1500.0, "bonds nodes": 1800.0, "node stress": 1800.0,
+                    "spring_forces": 400.0, "trajectory": 300.0}
+RELAX_BYTES_PER_SPRING = {"newton": 230.0, "fire": 200.0, "lbfgs": 500.0}
+
+
+def peak_memory(scene) -> float:
+    """Estimated peak resident memory (bytes) of running ``scene``: ``BASE_BYTES`` (and
+    ``PLOT_BYTES`` if an output draws) plus the largest per-spring figure among the effects
+    it needs (the Hardy node matrix grows with the probe radius cubed)."""
+    _, springs = size(scene)
+    per_spring = max(_bytes_per_spring(scene, name) for name in effects(scene))
+    draws = any(suffix.endswith(".png") for o in scene.outputs for suffix in OUTPUTS[o].files)
+    return BASE_BYTES + (PLOT_BYTES if draws else 0.0) + per_spring * springs
+
+
+def _bytes_per_spring(scene, name):
+    if name == "relax":
+        return RELAX_BYTES_PER_SPRING[scene.solver.name]
+    figure = BYTES_PER_SPRING.get(name, BYTES_PER_SPRING["network"])
+    if name in ("bonds nodes", "node stress"):
+        figure = BYTES_PER_SPRING["network"] + (figure - BYTES_PER_SPRING["network"]) * (scene.hardy.radius / 1.5) ** 3
+    return figure
+
+
+def check_memory(scene, free=None):
+    """Refuse (MemoryLimitError) a scene whose estimated peak exceeds the memory allowed:
+    ``limits.memory_gb`` if set, else the machine's free memory (``free``: bytes, for tests)."""
+    need = peak_memory(scene)
+    limit_gb = scene.limits.memory_gb
+    allowed = limit_gb * 1e9 if limit_gb > 0 else (free_memory() if free is None else free)
+    if need > allowed:
+        nodes, springs = size(scene)
+        where = (f"the limit limits.memory_gb = {limit_gb:g}" if limit_gb > 0 else
+                 f"the {gigabytes(allowed)} this machine has free")
+        raise MemoryLimitError(
+            f"scene {scene.name!r}: ~{nodes} nodes, ~{springs} springs need about {gigabytes(need)} at the peak "
+            f"(estimate, plan.peak_memory), more than {where}; make the network smaller, or set "
+            f"limits.memory_gb = {max(need / 1e9 * 1.2, 0.1):.2g} (--memory-limit GB) to run it anyway")
+    return need
+
+
 def sweep_seconds(scenes) -> float:
     """The estimated seconds of a sweep's scenes, each shared effect counted once."""
     seen = set()
@@ -115,4 +171,10 @@ def describe(scene):
     lines += [f"  {name:<22} ~{seconds:8.3f} s" for name, seconds in rows]
     lines.append(f"  {'total':<22} ~{sum(s for _, s in rows):8.3f} s  (estimate from the paper cube on this "
                  "machine, scaled by the spring count and, for the relaxation, by nu, D and the strain)")
+    lines.append(f"  {'peak memory':<22} ~{peak_memory(scene) / 1e9:8.3f} GB (estimate; {gigabytes(free_memory())} free "
+                 "now" + (f", limit {scene.limits.memory_gb:g} GB" if scene.limits.memory_gb > 0 else "") + ")")
+    try:
+        check_memory(scene)
+    except MemoryLimitError as error:
+        lines.append(f"  REFUSED at run time: {error}")
     return "\n".join(lines)

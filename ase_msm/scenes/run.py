@@ -4,8 +4,9 @@ A report holds ``effects`` (the names of the computations that ran, in order), `
 (wall seconds per effect and ``total``), ``cpu_times`` (this process's CPU seconds, the
 measure that a shared machine's load does not inflate), ``metrics`` (keyed by output name,
 each filed when its last effect has run), ``cached`` / ``cached_cpu`` (the seconds of
-effects a sweep's cache supplied instead), ``counts``, ``files`` and ``state`` (the network,
-table, D, final atoms and material: Python objects, left out of the JSON).
+effects a sweep's cache supplied instead), ``counts``, ``files``, ``scene_spec``, ``seeds`` and
+``versions`` (``provenance.stamp``: what reruns it) and ``state`` (the network, table, D, final
+atoms and material: Python objects, left out of the JSON).
 """
 import time
 from collections import Counter
@@ -14,7 +15,8 @@ from ..base.counters import count
 from ..base.threads import one_blas_thread
 from .effects import EFFECTS, Context, line_points  # noqa: F401  (line_points: the runner's probe line)
 from .outputs import OUTPUTS, paths
-from .plan import cache_keys, effects
+from .plan import cache_keys, check_memory, effects
+from .provenance import stamp
 
 
 class _Log:
@@ -83,8 +85,11 @@ def run_scene(scene, logfile=None, cache=None, overwrite=False):
     ------
     SceneError
         The scene cannot run as written (its network cannot be built, a periodic file with
-        loaded outputs, a tuning option the method refuses, ...).
+        loaded outputs, a tuning option the method refuses, ...); ``plan.MemoryLimitError``
+        (a SceneError), before any work, when its estimated peak memory exceeds the free
+        memory or ``limits.memory_gb``.
     """
+    check_memory(scene)
     run = Runner(scene, logfile, cache)
     report = run.report
     t_start = time.perf_counter()
@@ -105,4 +110,4 @@ def run_scene(scene, logfile=None, cache=None, overwrite=False):
                            material=ctx.material, D=ctx.D)
     report["times"]["total"] = time.perf_counter() - t_start
     report["counts"] = dict(report["counts"])
-    return report
+    return stamp(report, scene)  # the resolved scene, seeds and versions: the report reruns itself

@@ -11,6 +11,7 @@ from ..tuning.registry import OPTIONS as TUNING_OPTIONS
 from ..tuning.registry import VARIANTS as VARIANT_REGISTRY
 from .outputs import OUTPUTS as OUTPUT_REGISTRY
 from .outputs import UNLOADED, loaded
+from .provenance import is_report, report_scene
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -83,6 +84,11 @@ class FilesSpec:
 
 
 @dataclass
+class LimitsSpec:
+    memory_gb: float = 0.0  # the most a run may need at its peak (GB); 0: the memory free when it starts
+
+
+@dataclass
 class Scene:
     name: str = "scene"
     outputs: list = field(default_factory=lambda: ["bulk_stress"])
@@ -93,6 +99,7 @@ class Scene:
     solver: SolverSpec = field(default_factory=SolverSpec)
     hardy: HardySpec = field(default_factory=HardySpec)
     files: FilesSpec = field(default_factory=FilesSpec)
+    limits: LimitsSpec = field(default_factory=LimitsSpec)
     sweep: dict = field(default_factory=dict)
 
     def to_dict(self):
@@ -103,7 +110,8 @@ class Scene:
 
 
 SECTIONS = {"network": NetworkSpec, "material": MaterialSpec, "stiffness": StiffnessSpec, "load": LoadSpec,
-            "solver": SolverSpec, "hardy": HardySpec, "files": FilesSpec}
+            "solver": SolverSpec, "hardy": HardySpec, "files": FilesSpec,
+            "limits": LimitsSpec}
 CHOICES = {"network.kind": ("random", "lattice", "file"), "stiffness.variant": VARIANTS,
            "stiffness.density": ("bulk", "body"), "load.kind": ("expand", "uniaxial"),
            "load.borders": ("frozen", "fixed_x"), "solver.name": ("newton", "fire", "lbfgs"),
@@ -137,6 +145,8 @@ def _check_value(source, key, value, default):
             _fail(source, key, value, "must be an integer")
         if key in POSITIVE and not value > 0:
             _fail(source, key, value, "must be > 0")
+        if key == "limits.memory_gb" and not value >= 0:
+            _fail(source, key, value, "must be >= 0 (0: the memory free when the run starts)")
         if key == "solver.fmax" and value < FMAX_FLOOR:
             _fail(source, key, value, f"must be >= {FMAX_FLOOR:g} eV/Å (round-off keeps the forces above it)")
         return type(default)(value)
@@ -266,16 +276,22 @@ def _assign(raw, key, value, source, label=None):
 
 
 def load_scene(path, sets=(), outputs=None):
-    """Read a scene file; apply ``sets`` ("dotted.key=value" strings) and an ``outputs`` list, then
+    """Read a scene file (TOML, or the scene stored in a JSON report or a row ``results.db@ID``,
+    ``provenance.report_scene``); apply ``sets`` ("dotted.key=value" strings) and an ``outputs`` list, then
     validate once (so the order of the sets does not matter)."""
     path = str(path)
     try:
-        with open(path, "rb") as handle:
-            raw = tomllib.load(handle)
+        if is_report(path):  # a JSON report or a database row (FILE.db@ID): the scene it ran
+            raw = report_scene(path)
+        else:
+            with open(path, "rb") as handle:
+                raw = tomllib.load(handle)
     except OSError as error:
         raise SceneError(f"{path}: cannot read: {error.strerror}") from error
     except tomllib.TOMLDecodeError as error:
         raise SceneError(f"{path}: not valid TOML: {error}") from error
+    except ValueError as error:
+        raise SceneError(str(error)) from error
     if outputs is not None:
         raw["outputs"] = outputs
     for item in sets:

@@ -3,16 +3,18 @@ from ..io import springview
 from ..static.newton import ConvergenceError
 from . import writers as scene_files
 from .outputs import paths
+from .plan import check_memory
 from .run import run_scene
 from .spec import sweep_points
 
 
-def run_sweep(raw, scene, source="<scene>", logfile=None, overwrite=False, cache=None):
+def run_sweep(raw, scene, source="<scene>", logfile=None, overwrite=False, cache=None, on_result=None):
     """[(point, report)] over the sweep grid; networks, tables, tunings and relaxations that
     several points share are computed once (the later reports list them under ``cached``).
     A point whose relaxation fails gives a report with ``failed`` (the solver's message).
     With ``spring_forces`` the points' slabs are also drawn together, one row each
-    (Figure 3: ``<prefix>_springs_sweep.png``)."""
+    (Figure 3: ``<prefix>_springs_sweep.png``).  ``on_result(point, report, done, total)`` is
+    called as each point finishes (the command line prints its row then)."""
     cache = {} if cache is None else cache
     points = sweep_points(raw, scene, source)
     together = scene.files.prefix + "_springs_sweep.png"
@@ -22,7 +24,8 @@ def run_sweep(raw, scene, source="<scene>", logfile=None, overwrite=False, cache
         if len(scene.sweep):
             sub.name = f"{scene.name}[" + ", ".join(f"{k}={v}" for k, v in point.items()) + "]"
             sub.files.prefix = scene.files.prefix + "".join(f"_{v}" for v in point.values()).replace(" ", "")
-        paths(sub, overwrite)  # every point's files are checked before any work
+        paths(sub, overwrite)  # every point's files and memory are checked before any work
+        check_memory(sub)
     results = []
     for point, sub in points:
         try:
@@ -30,6 +33,8 @@ def run_sweep(raw, scene, source="<scene>", logfile=None, overwrite=False, cache
         except ConvergenceError as error:
             report = dict(scene=sub.name, failed=str(error), effects=[], times={}, metrics={})
         results.append((point, report))
+        if on_result is not None:
+            on_result(point, report, len(results), len(points))
     drawn = [(point, r["state"]["atoms"]) for point, r in results if "spring_forces" in r["metrics"]]
     if len(drawn) > 1:
         path = together

@@ -8,9 +8,11 @@ near the solution), and the step is backtracked until the constrained force norm
 decreases (there is no energy to line-search on when D != 0).  See docs/solvers.md.
 """
 import numpy as np
+from ase import Atoms
 from ase.constraints import FixAtoms, FixCartesian, FixedLine, FixedPlane
 from ase.optimize.optimize import Optimizer
 
+from ..base.checks import plain
 from ..kernel.calculator import MSMCalculator, SpringCollapseError
 from ..kernel.jacobian import Linearisation
 from .krylov import PRECONDITIONERS, SingularBlockError, solve_newton_system
@@ -104,13 +106,18 @@ class MSMNewton(Optimizer):
 
     def __init__(self, atoms, logfile="-", trajectory=None, append_trajectory=False, maxstep=None,
                  max_retries=10, max_linear_iterations=2000, patience=10, preconditioner="auto", **kwargs):
+        if not isinstance(atoms, Atoms):  # a cell filter (FrechetCellFilter, ...) or another wrapper
+            raise TypeError(f"MSMNewton takes the Atoms themselves, not a {type(atoms).__name__}: it relaxes the node "
+                            "positions at a fixed cell. To relax the cell too, run FIRE(FrechetCellFilter(atoms)) or "
+                            "LBFGS(FrechetCellFilter(atoms), alpha=curvature_scale(atoms)); use MSMNewton(atoms) "
+                            "for the positions at the cell you set")
         if not isinstance(getattr(atoms, "calc", None), MSMCalculator):
             raise ValueError(f"MSMNewton needs ase.Atoms with an MSMCalculator attached; got {atoms!r}")
         if maxstep is None:
             rest_length_p = atoms.calc.springs.rest_length_p
             maxstep = 0.3 * float(np.mean(rest_length_p)) if len(rest_length_p) else 0.2
         if not (np.isfinite(maxstep) and maxstep > 0):
-            raise ValueError(f"maxstep={maxstep!r} must be a finite positive number")
+            raise ValueError(f"maxstep={plain(maxstep)} must be a finite positive number")
         self.maxstep = float(maxstep)
         self.max_retries = int(max_retries)
         self.max_linear_iterations = int(max_linear_iterations)

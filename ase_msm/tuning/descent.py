@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..base.checks import plain
 from .terms import EPS, VOIGT_WEIGHT, _vdot
 
 CLAMP = 0.5          # the largest relative change of any k (for D = 0; ``clamp_box``)
@@ -190,14 +191,14 @@ class Options:
         for name in ("eps", "target", "min_change"):
             value = getattr(self, name)
             if not (_is_number(value) and value >= 0):
-                raise ValueError(f"{name}={value!r} must be a finite number >= 0")
+                raise ValueError(f"{name}={plain(value)} must be a finite number >= 0")
         if not self.eps > 0:
-            raise ValueError(f"eps={self.eps!r} must be > 0")
+            raise ValueError(f"eps={plain(self.eps)} must be > 0")
         if not (_is_number(self.clamp) and 0 < self.clamp < 1):
-            raise ValueError(f"clamp={self.clamp!r} must lie in (0, 1): "
+            raise ValueError(f"clamp={plain(self.clamp)} must lie in (0, 1): "
                              "k stays within (1 -+ clamp)^(1 / (1 - |D|)) k_start")
         if not (isinstance(self.max_iter, (int, np.integer)) and self.max_iter >= 0):
-            raise ValueError(f"max_iter={self.max_iter!r} must be an integer >= 0")
+            raise ValueError(f"max_iter={plain(self.max_iter)} must be an integer >= 0")
         if not isinstance(self.keep_modulus, (bool, np.bool_)):
             raise ValueError(f"keep_modulus={self.keep_modulus!r} must be True or False")
         if self.method not in METHODS:

@@ -18,10 +18,19 @@ from ase.utils import IOContext
 
 from ..analysis.hardy import bond_matrix, default_radius
 from ..analysis.measures import check_table, kl_score
-from ..base.checks import check_open
+from ..base.checks import check_open, plain
 from ..model.material import D_RANGE
 from ..model.network import inner_mask
-from .descent import CLAMP, MIN_CHANGE, PROGRESS, TARGET, Options, _Descent, _is_number, _PaperStep
+from .descent import (
+    CLAMP,
+    MIN_CHANGE,
+    PROGRESS,
+    TARGET,
+    Options,
+    _Descent,
+    _is_number,
+    _PaperStep,
+)
 from .terms import EPS, ForceBalance, Prestrain, ProbeStress, _vdot, target_stress
 
 UPDATES = ("gradient", "paper")
@@ -209,7 +218,7 @@ def ikl_tune(network, springs, material, *, eps=EPS, clamp=CLAMP, target=TARGET,
         raise ValueError(f"update={update!r}; choose one of {UPDATES}")
     for name, value in (("force_weight", force_weight), ("step", step)):
         if not (_is_number(value) and value > 0):
-            raise ValueError(f"{name}={value!r} must be a finite number > 0")
+            raise ValueError(f"{name}={plain(value)} must be a finite number > 0")
     check_table(network, springs)
     if not hasattr(material, "K"):
         raise ValueError(f"material={material!r} is not a Material; ikL-tune needs its K")
@@ -219,7 +228,7 @@ def ikl_tune(network, springs, material, *, eps=EPS, clamp=CLAMP, target=TARGET,
     radius = default_radius(springs.rest_length_p) if radius is None else radius
     probe_n = probe_nodes(network, radius)
     if not probe_n.any():
-        raise ValueError(f"radius={radius!r}: no inner node has its whole probe sphere inside the box")
+        raise ValueError(f"radius={plain(radius)}: no inner node has its whole probe sphere inside the box")
     prestrain, balance, keep_c, S0_p, shift = _prestrain(network, springs, material.D, options)
     tuned, kl_report = _kl_stage("kL-tune", springs, prestrain, balance, springs.stiffness_p, kl_options, keep_c,
                                  shift, logfile, callback)
