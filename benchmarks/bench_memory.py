@@ -2,7 +2,8 @@
 
 Each case runs in its own process (``resource.getrusage`` peak RSS) so the peaks do not
 mix; the warm numba cache is assumed (run any scene once before).  Prints one line per
-case: springs, measured peak, estimate, ratio.  ``python benchmarks/bench_memory.py [--quick]``.
+case: springs, measured peak, estimate, their ratio, and the plan's seconds against the run's
+CPU seconds (the effects' sum).  ``python benchmarks/bench_memory.py [--quick]``.
 """
 import json
 import subprocess
@@ -12,14 +13,14 @@ CASE = r"""
 import json, resource, sys
 from ase_msm.scenes.spec import load_scene
 from ase_msm.scenes.run import run_scene
-from ase_msm.scenes.plan import peak_memory, size
+from ase_msm.scenes import plan
 raw, scene = load_scene(sys.argv[1], sys.argv[2:])
 scene.files.prefix = "/tmp/bench_memory_" + scene.name
-estimate = peak_memory(scene)
+memory, seconds = plan.peak_memory(scene), sum(t for _, t in plan.estimate(scene))
 report = run_scene(scene, overwrite=True)
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-print(json.dumps(dict(springs=report["network"]["springs"], peak=peak, estimate=estimate,
-                      seconds=report["times"]["total"])))
+print(json.dumps(dict(springs=report["network"]["springs"], peak=peak, estimate=memory, seconds_plan=seconds,
+                      cpu=sum(v for k, v in report["cpu_times"].items()))))
 """
 
 CASES = [("examples/scenes/cube.toml", []),
@@ -43,7 +44,7 @@ def main(quick=False):
         r = json.loads(out.stdout.strip().splitlines()[-1])
         print(f"{path.split('/')[-1]:<13} {' '.join(sets)[:60]:<60} {r['springs']:>8} springs  peak "
               f"{r['peak'] / 1e6:7.0f} MB  estimate {r['estimate'] / 1e6:7.0f} MB  ratio "
-              f"{r['estimate'] / r['peak']:5.2f}  {r['seconds']:.2f} s")
+              f"{r['estimate'] / r['peak']:5.2f}  time: plan {r['seconds_plan']:.2f} s, CPU {r['cpu']:.2f} s")
 
 
 if __name__ == "__main__":

@@ -74,6 +74,24 @@ def network_file(text: str) -> str:
     return text
 
 
+def positive_int(text: str) -> int:
+    """An integer >= 1 (counts: lattice nodes, rejections)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text} must be >= 1")
+    return value
+
+
+def network_output(text: str) -> str:
+    """A network file to write: a name ending in .npz (``Network.save``'s format)."""
+    if not text.lower().endswith(".npz"):
+        raise argparse.ArgumentTypeError(f"{text}: a network file is written as .npz; use a name ending in .npz")
+    return text
+
+
 def strain(text: str) -> float:
     """A non-zero engineering strain in (-1, 1) (relative length change)."""
     value = _number(text)
@@ -152,7 +170,7 @@ def check_outputs(parser: argparse.ArgumentParser, args: argparse.Namespace, *na
         if not path or "://" in path:
             continue
         folder = os.path.dirname(os.path.abspath(path))
-        option = "--" + name.replace("_", "-")
+        option = "the file" if name == "path" else "--" + name.replace("_", "-")  # path: a positional
         if os.path.isdir(path):
             parser.error(f"{option} {path} is a folder; give a file name")
         if not os.path.isdir(folder):

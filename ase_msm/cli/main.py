@@ -28,6 +28,7 @@ from .args import (
     seed,
     strain,
 )
+from .network_command import add_command as add_network_command
 from .progress import compile_notice
 from .scene_commands import add_commands as add_scene_commands
 from .tables import elastic_report
@@ -100,6 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
     young.add_argument("--seed", type=seed, default=1, help="random seed of the network")
     young.add_argument("--plot", default="young_sweep.png", help="with --sweep: plot file ('' for none)")
     add_scene_commands(sub, _subcommand)  # run SCENE.toml, pareto
+    add_network_command(sub)  # network OUT.npz
     summary = "the 6 x 6 elastic tensor of a periodic network, affine and relaxed, with K, G, E, nu"
     elastic = sub.add_parser("elastic", help=summary, description=summary,
                              formatter_class=argparse.ArgumentDefaultsHelpFormatter)

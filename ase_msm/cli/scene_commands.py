@@ -51,7 +51,6 @@ def add_memory_limit(parser):
 def write_state(db, report):
     """One ase.db row (``ase_msm.io.results``) for a scene report's final state."""
     from ..io.results import write_row
-
     from ..scenes.provenance import for_row
 
     state, scene = report["state"], report["scene"]

@@ -146,11 +146,12 @@ def _draw(rows, path, axis, slab, titles, label, vmax, overwrite, cmap="coolwarm
             ax.autoscale_view()
             ax.set_aspect("equal")
             ax.set_facecolor("0.35")
-            ax.set_title(f"{row_label}: {titles[c]}" if row_label and titles[c] else row_label or titles[c])
+            if r == 0 or not row_label:  # the column's title on top; each row's label on its left
+                ax.set_title(titles[c] or row_label)
             if r == n_rows - 1:
                 ax.set_xlabel(f"{'xyz'[u]} (Å)")
             if c == 0:
-                ax.set_ylabel(f"{'xyz'[v]} (Å)")
+                ax.set_ylabel(f"{row_label}\n{'xyz'[v]} (Å)" if row_label else f"{'xyz'[v]} (Å)", fontsize=9)
         bar = fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=axes[r, :], shrink=0.9, extend="both")
         bar.set_label(label)
     try:

@@ -94,7 +94,7 @@ class Network:
         lo = np.full(3, self.cutoff)
         hi = self.box - self.cutoff
         if np.any(hi <= lo):
-            raise ValueError(f"box {tuple(self.box)} has no bulk: it is thinner than 2 * cutoff = {2 * self.cutoff}")
+            raise ValueError(f"box {tuple(self.box.tolist())} has no bulk: it is thinner than 2 * cutoff = {2 * self.cutoff}")
         return lo, hi
 
     def bulk_springs(self) -> np.ndarray:

@@ -225,8 +225,13 @@ EFFECTS = {e.name: e for e in (
     Effect("young", _young, 0.003),
     Effect("poisson", lambda ctx: measures.lateral_poisson(ctx.network.positions, ctx.atoms.positions,
                                                            ctx.network.box), 0.002),
-    Effect("spring_forces", lambda ctx: writers.spring_forces(ctx.atoms, ctx.scene.files.slab,
-                                                              ctx.paths["spring_forces"], ctx.overwrite), 1.0),
+    Effect("spring_forces", lambda ctx: writers.spring_forces(
+        ctx.atoms, ctx.scene.files.slab, ctx.paths["spring_forces"], ctx.overwrite,
+        f"nu = {ctx.scene.material.nu:g}, {ctx.scene.stiffness.variant}"), 1.0),
+    Effect("spring_lammps", lambda ctx: writers.spring_lammps(ctx.atoms, ctx.paths["spring_lammps"], ctx.overwrite),
+           1.5),
+    Effect("spring_vtk", lambda ctx: writers.spring_vtk(ctx.atoms, ctx.scaled_positions, ctx.paths["spring_vtk"],
+                                                        ctx.overwrite), 1.5),
     Effect("trajectory", lambda ctx: writers.write_trajectory(
         ctx.paths["trajectory"], ctx.scaled_frame, springview.result_frame(ctx.atoms), overwrite=ctx.overwrite), 0.03),
 )}

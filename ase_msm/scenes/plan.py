@@ -4,6 +4,7 @@
 earlier result under the same key, and the estimate of a sweep counts each key once.
 """
 import json
+import math
 
 import numpy as np
 
@@ -149,7 +150,7 @@ def check_memory(scene, free=None):
         raise MemoryLimitError(
             f"scene {scene.name!r}: ~{nodes} nodes, ~{springs} springs need about {gigabytes(need)} at the peak "
             f"(estimate, plan.peak_memory), more than {where}; make the network smaller, or set "
-            f"limits.memory_gb = {max(need / 1e9 * 1.2, 0.1):.2g} (--memory-limit GB) to run it anyway")
+            f"limits.memory_gb = {math.ceil(need / 1e8 * 1.2) / 10:g} (--memory-limit GB) to run it anyway")
     return need
 
 

@@ -38,7 +38,9 @@ def run_sweep(raw, scene, source="<scene>", logfile=None, overwrite=False, cache
     drawn = [(point, r["state"]["atoms"]) for point, r in results if "spring_forces" in r["metrics"]]
     if len(drawn) > 1:
         path = together
-        labels = [", ".join(f"{k.split('.')[-1]} = {v}" for k, v in point.items()) for point, _ in drawn]
+        labels = [scene_files.slab_label(atoms, scene.files.slab, ", ".join(f"{k.split('.')[-1]} = {v}"
+                                                                           for k, v in point.items()))
+                  for point, atoms in drawn]
         springview.plot_force_parts([atoms for _, atoms in drawn], path, slab=scene.files.slab, labels=labels,
                                     overwrite=overwrite)
         for _, r in results:

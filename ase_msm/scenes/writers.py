@@ -3,7 +3,7 @@
 import numpy as np
 
 from ..base.atomic import check_fresh, write_frames
-from ..io import springview
+from ..io import springexport, springview
 
 
 def fresh(name, overwrite=False):
@@ -34,13 +34,37 @@ def node_stress(probes, atoms, reference_n3, component, path=None, overwrite=Fal
     return out
 
 
-def spring_forces(atoms, slab, paths_, overwrite=False):
+def slab_label(atoms, slab, what=""):
+    """A Figure 3 row's title: what varies, D, and the slab drawn."""
+    return f"{what + ', ' if what else ''}D = {atoms.calc.D:.3g}, {slab:g} Å slab normal to z"
+
+
+def spring_forces(atoms, slab, paths_, overwrite=False, what=""):
     """Figure 3: total / direct / dispersive force of every spring; a PNG of the slab through
-    the middle (z, ``slab`` thick) and an extxyz of the spring midpoints with the three values."""
+    the middle (z, ``slab`` thick) and an extxyz of the midpoints of the same slab's springs
+    with the three values (the whole network's midpoints are an opaque block in ase gui)."""
     parts = springview.spring_force_parts(atoms)
     png, xyz = paths_
-    springview.plot_force_parts(atoms, png, slab=slab, overwrite=overwrite)
-    springview.write_spring_midpoints(xyz, atoms, parts, overwrite=overwrite)
+    select_p = springview.slab_springs(atoms, 2, slab)
+    springview.plot_force_parts(atoms, png, slab=slab, labels=[slab_label(atoms, slab, what)], overwrite=overwrite)
+    springview.write_spring_midpoints(xyz, atoms, parts, select_p=select_p, overwrite=overwrite)
     out = {f"max_abs_{k[:-2]}": float(np.max(np.abs(v))) for k, v in parts.items()}
-    out.update(png=png, xyz=xyz, springs=int(len(parts["total_p"])))
+    out.update(png=png, xyz=xyz, springs=int(len(parts["total_p"])), springs_written=int(np.count_nonzero(select_p)),
+               slab=float(slab))
     return out
+
+
+def spring_lammps(atoms, paths_, overwrite=False):
+    """The springs as bonds for OVITO: a LAMMPS data file and a dump local of the per-spring
+    values (``springview.spring_values``), ``ase_msm.io.springexport``."""
+    data, dump = paths_
+    springexport.write_lammps_data(data, atoms, overwrite=overwrite)
+    springexport.write_lammps_bond_values(dump, atoms, overwrite=overwrite)
+    return dict(data=data, dump=dump, bonds=len(atoms.calc.springs))
+
+
+def spring_vtk(atoms, reference_n3, path, overwrite=False):
+    """The springs as VTK PolyData lines for ParaView, per-spring values as cell data and the
+    node displacements (from ``reference_n3``) as point data."""
+    springexport.write_vtp(path, atoms, node_fields=springview.node_fields(atoms, reference_n3), overwrite=overwrite)
+    return dict(file=path, lines=len(atoms.calc.springs), points=len(atoms))

@@ -1,0 +1,70 @@
+"""Progress lines on stderr: shown on a terminal or when forced, never with quiet; the cold-cache notice."""
+import io
+import os
+
+import pytest
+
+from ase_msm.cli import progress as progress_module
+from ase_msm.cli.progress import Progress, cold_cache, compile_notice
+
+
+class Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_hidden_on_a_pipe_unless_forced():
+    pipe = io.StringIO()
+    with Progress(3, "job", stream=pipe) as p:
+        p.advance()
+    assert pipe.getvalue() == "" and p.lines == 0
+
+
+def test_quiet_wins_over_force():
+    out = io.StringIO()
+    with Progress(2, "job", stream=out, force=True, quiet=True) as p:
+        p.advance(2)
+    assert out.getvalue() == ""
+
+
+def test_forced_lines_count_done_total_eta_and_note():
+    out = io.StringIO()
+    with Progress(3, "young --sweep", stream=out, force=True) as p:
+        p.advance(note="cutoff 0.8")
+        p.advance()
+        p.advance()
+    lines = out.getvalue().splitlines()
+    assert len(lines) == 3 == p.lines
+    assert lines[0].startswith("young --sweep: 1/3, ") and "ETA" in lines[0] and lines[0].endswith("cutoff 0.8")
+    assert lines[2].startswith("young --sweep: 3/3, ") and "ETA" not in lines[2] and "done" in lines[2]
+
+
+def test_terminal_redraws_in_place_and_close_ends_the_line():
+    tty = Terminal()
+    with Progress(2, "run", stream=tty) as p:
+        p.advance(note="a much longer note than the next")
+        p.clear()
+        p.advance()
+    text = tty.getvalue()
+    assert text.count("\r") >= 3 and "\n" not in text[:-1] and text.endswith("\n")
+    assert "run: 2/2" in text
+
+
+def test_bad_total_is_a_value_error():
+    with pytest.raises(ValueError, match="total=-1"):
+        Progress(-1, "x")
+
+
+def test_cold_cache_follows_the_index_files(tmp_path, monkeypatch):
+    (tmp_path / "fake_kernels.py").write_text("x = 1\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(progress_module, "KERNEL_MODULE", "fake_kernels")
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    assert cold_cache()
+    notice = io.StringIO()
+    assert compile_notice(stream=notice) and "compiling the numba kernels" in notice.getvalue()
+    assert not compile_notice(quiet=True, stream=notice)
+    os.mkdir(tmp_path / "__pycache__")
+    (tmp_path / "__pycache__" / "fake_kernels.two_pass-1.py311.nbi").write_bytes(b"")
+    assert not cold_cache()
+    assert not compile_notice(stream=io.StringIO())
