@@ -32,6 +32,8 @@ CASES = [("examples/scenes/cube.toml", []),
          ("examples/scenes/block.toml", ["stiffness.variant='ikL-tune'"]),
          ("examples/scenes/figure3.toml", ["sweep={}", "material.nu=0.25"]),
          ("examples/scenes/cube.toml", ["outputs=['elastic']", "network.pbc=true", "network.box=[8, 8, 8]"]),
+         ("examples/scenes/cube.toml", ["outputs=['spring_lammps', 'spring_vtk']"]),
+         ("examples/scenes/variants.toml", ["sweep={}", "stiffness.variant='ikL-tune'"]),
          ("examples/scenes/cube.toml", ["network.box=[4, 4, 4]"])]
 
 

@@ -54,8 +54,11 @@ def _elastic(args):
     print(elastic_report(result))
     if args.json:
         from ..base.atomic import write_atomically
+        from ..base.versions import versions
 
-        data = dict(network=args.network, n_nodes=len(atoms), n_springs=len(calc.springs), **result.todict())
+        data = dict(network=args.network, n_nodes=len(atoms), n_springs=len(calc.springs), **result.todict(),
+                    input=dict(network=args.network, D=args.D, nu=args.nu, affine=args.affine, D_used=calc.D),
+                    versions=versions())
         write_atomically(args.json, lambda handle: json.dump(data, handle, indent=1, default=float),
                          overwrite=args.overwrite)
         print(f"wrote {args.json}")
@@ -100,6 +103,9 @@ def build_parser() -> argparse.ArgumentParser:
     young.add_argument("--strain", type=strain, default=-0.01, help="strain along x (negative: compression)")
     young.add_argument("--seed", type=seed, default=1, help="random seed of the network")
     young.add_argument("--plot", default="young_sweep.png", help="with --sweep: plot file ('' for none)")
+    for parser_ in (cube, var, young):
+        parser_.add_argument("--plan", action="store_true", help="print the scenes, their time and peak memory; "
+                             "run nothing")
     add_scene_commands(sub, _subcommand)  # run SCENE.toml, pareto
     add_network_command(sub)  # network OUT.npz
     summary = "the 6 x 6 elastic tensor of a periodic network, affine and relaxed, with K, G, E, nu"

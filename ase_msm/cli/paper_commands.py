@@ -7,10 +7,12 @@ import numpy as np
 
 from ..scenes.paper import BLOCK, CUTOFFS, block, cube, demo_scene, metric, swept
 from ..scenes.run import run_scene
+from ..scenes.spec import sweep_points
 from ..scenes.sweep import run_sweep
 from ..tuning.registry import PAPER_VARIANTS as VARIANTS
 from .plots import VARIANT_METRICS, plot_sweep, plot_variants
 from .progress import Progress
+from .scene_commands import print_plan
 
 CUBE_COLUMNS = [(("kl_score", "S_kL"), "S_kL"), (("hardy_line", "mean_scaled"), "<s22>s"),
                 (("hardy_line", "mean_relaxed"), "<s22>r"), (("strain_line", "Delta_t_relaxed"), "Dt_e22"),
@@ -47,6 +49,10 @@ def demo(args):
 
 def cube_table(args):
     """``ase-msm cube``: Section 4's Hardy profiles per rule and seed, with means and spreads."""
+    if args.plan:
+        return print_plan([cube(seed, f"{rule} const", args.K, args.nu, args.strain, args.fmax,
+                                outputs=("kl_score", "hardy_line", "strain_line"))
+                           for rule in args.rules for seed in args.seeds], f": rules {args.rules} x seeds {args.seeds}")
     print(f"cube scene (Section 4): K={args.K}, nu={args.nu}, strain {args.strain}, seeds {args.seeds}")
     print(f"{'rule':>4} {'seed':>4} " + " ".join(f"{label:>8}" for _, label in CUBE_COLUMNS) + f" {'t_relax':>7}")
     progress = Progress(len(args.rules) * len(args.seeds), "ase-msm cube", quiet=args.quiet)
@@ -78,6 +84,10 @@ def _tuning_time(report):
 
 def variants_table(args):
     """``ase-msm variants``: Figures 11-13, the four variants on the cube."""
+    if args.plan:
+        return print_plan([sub for seed in args.seeds for _, sub in sweep_points(*swept(
+            cube(seed, outputs=("kl_score", "hardy_line", "strain_line")), {"stiffness.variant": list(VARIANTS)}))],
+            f": {len(VARIANTS)} variants x seeds {args.seeds}")
     print("Figures 11-13: the cube scene for the four variants (K=100, nu=0.25, 1 % expansion)")
     print(f"{'variant':>9} {'seed':>4} {'S_kL':>8} " + " ".join(f"{m[1][:13]:>13}" for m in VARIANT_METRICS)
           + f" {'t_tune s':>8} {'t_relax s':>9}")
@@ -117,6 +127,8 @@ def young_table(args):
     if args.sweep:
         sweep = {"network.cutoff": list(CUTOFFS), **sweep}
     raw, scene = swept(block(args.seed, nu=args.nu, strain=args.strain, outputs=("young",)), sweep)
+    if args.plan:
+        return print_plan([sub for _, sub in sweep_points(raw, scene)], f" over {list(sweep)}")
     n_points = len(CUTOFFS) * len(VARIANTS) if args.sweep else len(VARIANTS)
     if args.sweep:
         print(f"{'cutoff':>6} {'<S>':>6} {'variant':>9} {'E/E_th':>7} {'F/A':>7} {'t s':>6}")

@@ -8,7 +8,7 @@ import contextlib
 import json
 import sys
 
-from ..scenes.plan import describe, peak_memory, sweep_seconds
+from ..scenes.plan import describe, peak_memory, sweep_seconds, wall_seconds
 from .args import positive_float, seed
 from .progress import Progress
 from .tables import scene_report
@@ -80,17 +80,8 @@ def run_command(args):
     try:
         raw, scene = load_scene(args.scene, sets, outputs)
         if args.plan:
-            points = sweep_points(raw, scene, args.scene)
-            print(f"{len(points)} scene(s)" + (f" over the sweep {list(scene.sweep)}" if scene.sweep else ""))
-            for _, sub in points[:3]:
-                print(describe(sub))
-            if len(points) > 3:
-                print(f"... and {len(points) - 3} more like these")
-            if len(points) > 1:
-                print(f"sweep total ~{sweep_seconds([sub for _, sub in points]):.3f} s (networks, tables, tunings and "
-                      "relaxations that points share counted once); peak memory "
-                      f"~{max(peak_memory(sub) for _, sub in points) / 1e9:.3f} GB")
-            return 0
+            return print_plan([sub for _, sub in sweep_points(raw, scene, args.scene)],
+                              f" over the sweep {list(scene.sweep)}" if scene.sweep else "")
         log = None if args.quiet else sys.stdout
         given = dict(source=args.scene, overrides=list(args.set), outputs=outputs, memory_limit=args.memory_limit,
                      scene=scene.to_dict())
@@ -124,6 +115,22 @@ def run_command(args):
                          overwrite=args.overwrite)
         print(f"wrote {args.json}")
     return 0 if all(r.get("relaxation", {}).get("converged", True) and "failed" not in r for _, r in results) else 1
+
+
+def print_plan(scenes, what=""):
+    """``--plan``: the first scenes' effects, time and memory (``plan.describe``), and for several
+    the total (shared effects counted once), its wall time at the current load and the peak."""
+    print(f"{len(scenes)} scene(s){what}")
+    for sub in scenes[:3]:
+        print(describe(sub))
+    if len(scenes) > 3:
+        print(f"... and {len(scenes) - 3} more like these")
+    if len(scenes) > 1:
+        total = sweep_seconds(scenes)
+        print(f"all {len(scenes)}: ~{total:.3f} s (networks, tables, tunings and relaxations that scenes share counted "
+              f"once; ~{wall_seconds(total):.1f} s of wall time at the current load); peak memory "
+              f"~{max(peak_memory(sub) for sub in scenes) / 1e9:.3f} GB")
+    return 0
 
 
 def scene_of(raw, point, key):
@@ -196,5 +203,6 @@ def pareto_plan(scenes):
     print(f"pareto grid: {len(scenes)} scene runs ({sum(k == 'cube' for _, k, _, _ in scenes)} cube, "
           f"{sum(k == 'block' for _, k, _, _ in scenes)} block) over {len(groups)} (seed, cutoff, nu) groups")
     print(f"estimated time ~{seconds:.0f} s ({seconds / 60:.1f} min; networks, tunings and relaxations shared within a "
-          f"group counted once); peak memory ~{peak / 1e9:.2f} GB ({gigabytes(free_memory())} free now)")
+          f"group counted once), ~{wall_seconds(seconds) / 60:.1f} min of wall time at the current load; peak memory "
+          f"~{peak / 1e9:.2f} GB ({gigabytes(free_memory())} free now)")
     return 0

@@ -200,7 +200,7 @@ def _bulk(ctx):
 TUNING_SECONDS = {"kL-tune": 0.1, "ikL-tune": 0.8, "elastic-tune": 6.0}  # elastic-tune: ~8 tensors of a 10^3 cell
 
 EFFECTS = {e.name: e for e in (
-    Effect("network", lambda ctx: build_network(ctx.scene.network), 0.2, count="network", then=_network_built),
+    Effect("network", lambda ctx: build_network(ctx.scene.network), 0.3, count="network", then=_network_built),
     Effect("stiffness", lambda ctx: ctx.network.with_stiffness(ctx.material, ctx.variant.rule,
                                                                ctx.scene.stiffness.density), 0.01,
            then=lambda ctx, springs: setattr(ctx, "springs", springs)),
@@ -208,17 +208,17 @@ EFFECTS = {e.name: e for e in (
       for v in VARIANTS.values() if v.method is not None),
     Effect("kl_score", lambda ctx: measures.kl_score(ctx.network, ctx.springs), 0.007),
     Effect("elastic", elastic_metrics, 0.8),  # a periodic 10^3 cell (49k springs), Krylov, D = 0
-    Effect("bonds line", _line_probes, 0.035, fixed=True, count="bond_matrix"),
+    Effect("bonds line", _line_probes, 0.045, count="bond_matrix"),  # the probes' search runs over every spring
     Effect("load", _load, 0.002, then=_loaded),
-    Effect("bulk_stress scaled", _bulk, 0.003),
-    Effect("line stress scaled", lambda ctx: _line(ctx, "stress"), 0.012, fixed=True),
-    Effect("line strain scaled", lambda ctx: _line(ctx, "strain"), 0.01, fixed=True),
+    Effect("bulk_stress scaled", _bulk, 0.02),  # the first stress of the loaded state
+    Effect("line stress scaled", lambda ctx: _line(ctx, "stress"), 0.002, fixed=True),
+    Effect("line strain scaled", lambda ctx: _line(ctx, "strain"), 0.001, fixed=True),
     Effect("relax", lambda ctx: (relax(ctx.atoms, ctx.scene.solver), ctx.atoms.positions.copy()), 0.1,
            count="relaxation", then=_relaxed),  # seconds: MSMNewton; plan.RELAX_SECONDS for the others
-    Effect("bonds nodes", lambda ctx: node_probes(ctx.network, ctx.radius), 0.5, count="bond_matrix"),
-    Effect("bulk_stress", _bulk, 0.003),
-    Effect("line stress", lambda ctx: _line(ctx, "stress"), 0.012, fixed=True),
-    Effect("line strain", lambda ctx: _line(ctx, "strain"), 0.01, fixed=True),
+    Effect("bonds nodes", lambda ctx: node_probes(ctx.network, ctx.radius), 0.8, count="bond_matrix"),
+    Effect("bulk_stress", _bulk, 0.01),
+    Effect("line stress", lambda ctx: _line(ctx, "stress"), 0.002, fixed=True),
+    Effect("line strain", lambda ctx: _line(ctx, "strain"), 0.001, fixed=True),
     Effect("node stress", lambda ctx: writers.node_stress(
         ctx.values["bonds nodes"], ctx.atoms, ctx.scaled_positions, ctx.scene.hardy.component,
         ctx.paths.get("hardy_nodes"), ctx.overwrite), 0.04),
@@ -229,9 +229,9 @@ EFFECTS = {e.name: e for e in (
         ctx.atoms, ctx.scene.files.slab, ctx.paths["spring_forces"], ctx.overwrite,
         f"nu = {ctx.scene.material.nu:g}, {ctx.scene.stiffness.variant}"), 1.0),
     Effect("spring_lammps", lambda ctx: writers.spring_lammps(ctx.atoms, ctx.paths["spring_lammps"], ctx.overwrite),
-           1.5),
+           0.5),
     Effect("spring_vtk", lambda ctx: writers.spring_vtk(ctx.atoms, ctx.scaled_positions, ctx.paths["spring_vtk"],
-                                                        ctx.overwrite), 1.5),
+                                                        ctx.overwrite), 0.5),
     Effect("trajectory", lambda ctx: writers.write_trajectory(
         ctx.paths["trajectory"], ctx.scaled_frame, springview.result_frame(ctx.atoms), overwrite=ctx.overwrite), 0.03),
 )}

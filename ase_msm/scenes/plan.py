@@ -5,6 +5,7 @@ earlier result under the same key, and the estimate of a sweep counts each key o
 """
 import json
 import math
+import os
 
 import numpy as np
 
@@ -19,10 +20,13 @@ class MemoryLimitError(SceneError):
     """A scene whose estimated peak memory exceeds what it may use (the message has both figures)."""
 
 CUBE_SPRINGS = 54_000  # the paper cube, on which EFFECTS' seconds were measured
-# the relaxation on the paper cube by solver (seconds), and its growth ~ springs^GROWTH
-# (Newton: its Krylov iterations grow too; FIRE / LBFGS: steps ~ the box side)
-RELAX_SECONDS = {"newton": 0.1, "fire": 0.6, "lbfgs": 0.6}
-GROWTH = {"newton": 1.3, "fire": 4.0 / 3.0, "lbfgs": 4.0 / 3.0}
+# the relaxation on the paper cube by solver (seconds; FIRE / LBFGS to fmax 1e-5), growing as
+# springs x the longest side in node spacings (Newton: its Krylov iterations; FIRE / LBFGS: its
+# steps grow with the distance a disturbance travels): 16^3 cube 0.61-0.81 s / 0.66 s estimated,
+# the 35 x 7.5 x 7.5 block 1.1 / 0.69, docs/scale.md's 60^3 108 / 133 and 97^3 808 / 914 (CPU s)
+RELAX_SECONDS = {"newton": 0.1, "fire": 0.3, "lbfgs": 0.3}
+CUBE_SIDE = 10.0 / 0.46  # the paper cube's side in node spacings (min_dist)
+NETWORK_GROWTH = 1.25  # RSA to 10^4 consecutive rejections: 0.4-0.55 s at 10^3, 2.7-3.0 s at 16^3 (CPU, load 11)
 
 
 def key(*parts) -> str:
@@ -70,16 +74,30 @@ def size(scene):
     return int(nodes), int(nodes * 7.88 * (net.cutoff / net.min_dist * 0.46 / 0.885) ** 3)
 
 
+def _side(scene):
+    """The network's longest side in node spacings."""
+    net = scene.network
+    if net.kind == "lattice":
+        return float(max(net.shape))
+    if net.kind == "file":
+        return CUBE_SIDE * (size(scene)[1] / CUBE_SPRINGS) ** (1 / 3)
+    return max(net.box) / net.min_dist
+
+
 def _relax_factor(scene):
     """How much harder than the paper cube's 1 % expansion at nu = 0.25 the relaxation is: D != 0
-    (a second pass per force call), a large K / G towards nu = 0.5 (more Krylov iterations and
-    Newton steps) and a large strain (more Newton steps).  Fitted to the Figure 3 sweep (10 %
-    compression; CPU s measured / estimated: nu 0.49 11.0 / 11.9, 0.25 0.20 / 0.20, 0 0.36 /
-    0.40, -0.99 0.49 / 0.40)."""
+    (a second pass per force call: x1.8), a large K / G towards nu = 0.5 (more Krylov
+    iterations: x (K/G ratio) under a uniaxial load, which shears; under an expansion from x1 at
+    1 % strain to the full ratio at 10 %) and a large strain (1 + log10(strain / 1 %)).  Fitted
+    to CPU seconds measured / estimated: the cube at 1 % expansion, nu 0.25 0.07-0.12 / 0.10,
+    nu 0.4 0.16 / 0.18; the block, nu 0.4 3.5 / 3.5; the Figure 3 sweep (10 % compression), nu 0.49
+    11.0 / 10.7, 0.25 0.20 / 0.20, 0 0.36 / 0.36, -0.99 0.49 / 0.36."""
     nu = material_of(scene).nu
-    stiffness_ratio = (1 + nu) / (1 - 2 * nu) / 2.5  # (K / G) / (K / G at nu = 0.25)
-    factor = max(stiffness_ratio, 1.0) * (1.0 if abs(nu - 0.25) < 1e-12 else 2.0)
-    return factor * (1.0 + max(np.log10(abs(scene.load.strain) / 0.01), 0.0))
+    decades = min(max(np.log10(abs(scene.load.strain) / 0.01), 0.0), 1.0)
+    exponent = 1.0 if scene.load.kind == "uniaxial" else decades
+    stiffness_ratio = max((1 + nu) / (1 - 2 * nu) / 2.5, 1.0)  # (K / G) / (K / G at nu = 0.25)
+    dispersive = 1.0 if abs(nu - 0.25) < 1e-12 else 1.8
+    return dispersive * stiffness_ratio ** exponent * (1.0 + max(np.log10(abs(scene.load.strain) / 0.01), 0.0))
 
 
 def estimate(scene, seen=None):
@@ -96,7 +114,11 @@ def estimate(scene, seen=None):
                 continue
             seen.add(keys[name])
         if name == "relax":
-            seconds = RELAX_SECONDS[scene.solver.name] * scale ** GROWTH[scene.solver.name] * _relax_factor(scene)
+            seconds = RELAX_SECONDS[scene.solver.name] * scale * _side(scene) / CUBE_SIDE * _relax_factor(scene)
+            if scene.solver.name != "newton":  # first-order steps ~ the decades of force reduction (1e-5: 5)
+                seconds *= max(np.log10(1.0 / scene.solver.fmax), 1.0) / 5.0
+        elif name == "network" and scene.network.kind == "random":  # a fixed rejection count: slower per node as it grows
+            seconds = EFFECTS[name].seconds * scale ** NETWORK_GROWTH
         else:
             seconds = EFFECTS[name].seconds * (1.0 if EFFECTS[name].fixed else scale)
         rows.append((name, seconds))
@@ -154,6 +176,12 @@ def check_memory(scene, free=None):
     return need
 
 
+def wall_seconds(cpu_seconds: float) -> float:
+    """What ``cpu_seconds`` of single-threaded work takes in wall time at the current load:
+    x (load average + 1) / cores when the cores are oversubscribed."""
+    return cpu_seconds * max(1.0, (os.getloadavg()[0] + 1.0) / (os.cpu_count() or 1))
+
+
 def sweep_seconds(scenes) -> float:
     """The estimated seconds of a sweep's scenes, each shared effect counted once."""
     seen = set()
@@ -172,6 +200,8 @@ def describe(scene):
     lines += [f"  {name:<22} ~{seconds:8.3f} s" for name, seconds in rows]
     lines.append(f"  {'total':<22} ~{sum(s for _, s in rows):8.3f} s  (estimate from the paper cube on this "
                  "machine, scaled by the spring count and, for the relaxation, by nu, D and the strain)")
+    lines.append(f"  {'wall time now':<22} ~{wall_seconds(sum(s for _, s in rows)):8.3f} s  (at the load average "
+                 f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores: the estimate x max(1, (load + 1) / cores))")
     lines.append(f"  {'peak memory':<22} ~{peak_memory(scene) / 1e9:8.3f} GB (estimate; {gigabytes(free_memory())} free "
                  "now" + (f", limit {scene.limits.memory_gb:g} GB" if scene.limits.memory_gb > 0 else "") + ")")
     try:

@@ -15,7 +15,7 @@ from ..base.counters import count
 from ..base.threads import one_blas_thread
 from .effects import EFFECTS, Context, line_points  # noqa: F401  (line_points: the runner's probe line)
 from .outputs import OUTPUTS, paths
-from .plan import cache_keys, check_memory, effects
+from .plan import cache_keys, check_memory, effects, estimate, size
 from .provenance import stamp
 
 
@@ -89,8 +89,11 @@ def run_scene(scene, logfile=None, cache=None, overwrite=False):
         (a SceneError), before any work, when its estimated peak memory exceeds the free
         memory or ``limits.memory_gb``.
     """
-    check_memory(scene)
+    peak = check_memory(scene)
     run = Runner(scene, logfile, cache)
+    nodes, springs = size(scene)
+    run.log(f"~{nodes} nodes, ~{springs} springs: estimated ~{sum(t for _, t in estimate(scene, set(run.cache))):.2g} s "
+            f"and ~{peak / 1e9:.2g} GB at the peak (--plan for the breakdown)")
     report = run.report
     t_start = time.perf_counter()
     ctx = Context(scene, report, paths(scene, overwrite), overwrite)
