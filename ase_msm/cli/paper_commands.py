@@ -68,11 +68,12 @@ def cube_table(args):
             print(f"{rule:>4} {seed:4d} " + " ".join(f"{v:8.4f}" for v in rows[-1])
                   + f" {report['times']['relax']:7.2f}", flush=True)
             progress.advance(note=f"{rule} const, seed {seed}")
-        progress.close()
+        progress.clear()  # the means start on a clean line
         if len(rows) > 1:
             rows = np.array(rows)
             print(f"{rule:>4} mean " + " ".join(f"{v:8.4f}" for v in rows.mean(0)))
             print(f"{rule:>4}  std " + " ".join(f"{v:8.4f}" for v in rows.std(0, ddof=1)))
+    progress.close()
     theory = metric(report, ("hardy_line", "theory"))
     print(f"theory: s22 = {theory:.4f} (3 K eps / (1 + eps)^2), e22 = {args.strain}")
     return 0

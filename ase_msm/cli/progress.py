@@ -20,7 +20,7 @@ import sys
 import time
 
 KERNEL_MODULE = "ase_msm.kernel.compiled"  # the force kernel: compiled by every command that relaxes
-COLD_SECONDS = "20-50 s"  # the first `ase-msm demo` here (README), compiling most of it
+COLD_SECONDS = "20-60 s"  # the first `ase-msm demo` here: 22 s CPU, 55 s wall at load 4-5 (README)
 
 
 def _clock(seconds: float) -> str:
@@ -94,6 +94,11 @@ class Progress:
             self.stream.write("\r" + " " * self._width + "\r")
             self.stream.flush()
 
+    def above(self, stream):
+        """A file-like that writes to ``stream`` after clearing the progress line (for log lines
+        printed while the line is shown; None stays None)."""
+        return None if stream is None else _Above(self, stream)
+
     def close(self):
         """End the line on a terminal (the next output starts on a fresh line)."""
         if self.shown and self.tty and self.lines:
@@ -107,6 +112,18 @@ class Progress:
     def __exit__(self, *exc):
         self.close()
         return False
+
+
+class _Above:
+    def __init__(self, progress, stream):
+        self.progress, self.stream = progress, stream
+
+    def write(self, text):
+        self.progress.clear()
+        return self.stream.write(text)
+
+    def flush(self):
+        self.stream.flush()
 
 
 def cold_cache() -> bool:

@@ -93,7 +93,7 @@ def run_command(args):
                     progress.clear()
                     print(scene_report(report, point), flush=True)  # each point's report as it finishes
                     progress.advance(note=report["scene"])
-                results = run_sweep(raw, scene, args.scene, log, args.overwrite, on_result=finished)
+                results = run_sweep(raw, scene, args.scene, progress.above(log), args.overwrite, on_result=finished)
         else:
             results = [({}, dict(run_scene(scene, log, overwrite=args.overwrite), input=given))]
             print(scene_report(results[0][1]))

@@ -160,3 +160,16 @@ def test_stars_mark_only_headline_fronts():
     starred = [line for line in format_table(rows).splitlines()[1:] if line.startswith("*")]
     on_headline = [r for r in rows if set(r["front"]) & set(HEADLINE)]
     assert len(starred) == len(on_headline) < len([r for r in rows if r["front"]])
+
+
+@pytest.mark.parametrize("argv, count", [(["young", "--sweep", "--plan"], "all 28"),
+                                         (["variants", "--plan", "--seeds", "1", "2"], "all 8"),
+                                         (["cube", "--plan", "--seeds", "1", "2"], "all 4")])
+def test_paper_commands_plan_and_run_nothing(capsys, argv, count):
+    from ase_msm.base.counters import COUNTS
+
+    before = dict(COUNTS)
+    assert cli.main(argv) == 0
+    text = capsys.readouterr().out
+    assert count in text and "peak memory" in text and "wall time" in text
+    assert dict(COUNTS) == before

@@ -50,6 +50,17 @@ def test_terminal_redraws_in_place_and_close_ends_the_line():
     assert "run: 2/2" in text
 
 
+def test_log_lines_clear_the_progress_line_first():
+    tty, log = Terminal(), io.StringIO()
+    with Progress(2, "run", stream=tty) as p:
+        p.advance()
+        above = p.above(log)
+        above.write("effect 0.1 s\n")
+        above.flush()
+    assert log.getvalue() == "effect 0.1 s\n" and tty.getvalue().count("\r") >= 3
+    assert p.above(None) is None
+
+
 def test_bad_total_is_a_value_error():
     with pytest.raises(ValueError, match="total=-1"):
         Progress(-1, "x")
