@@ -99,6 +99,7 @@ def plot_pareto(rows, path, overwrite=False):
                 lw=1, marker="o", mfc="none", ms=9)
         ax.set_xscale("log")
         ax.set_yscale("log")
+        _readable_log_ticks(ax)
         ax.set_xlabel(f"{kind} scene CPU time (s)")
         ax.set_ylabel(MEASURE_LABELS.get(name, name if error is abs else f"|{name} - 1|"), fontsize=9)
         ax.set_title(f"{name}: {len(front)} of {len(rows)} settings on the front", fontsize=9)
@@ -118,6 +119,18 @@ def plot_pareto(rows, path, overwrite=False):
     write_atomically(path, lambda handle: fig.savefig(handle, dpi=110, format=image_format(path)), overwrite=overwrite,
                      binary=True)
     plt.close(fig)
+
+
+def _readable_log_ticks(ax):
+    """Ticks at 1, 2, 5 x 10^n, labelled as plain numbers, on a log axis spanning under two
+    decades (matplotlib labels only the powers of ten: one or two labels there)."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    for axis, (lo, hi) in ((ax.xaxis, ax.get_xlim()), (ax.yaxis, ax.get_ylim())):
+        if lo > 0 and hi / lo < 100:
+            axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+            axis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:.3g}"))
+            axis.set_minor_formatter(NullFormatter())
 
 
 MEASURE_LABELS = {"Dt_e22": r"$\Delta_t\,\epsilon_{22}$ (RMS strain error, 1)",

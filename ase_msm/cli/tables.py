@@ -35,8 +35,8 @@ COLUMNS = [("variant", "{:>9}"), ("cutoff", "{:6.3f}"), ("radius", "{:4.1f}"), (
 
 
 def format_table(rows, markdown=False):
-    """The rows as a text (or markdown) table; '*' marks a row on the front of a headline
-    measure (``pareto.HEADLINE``: the cube's stress error, the block's E error against time),
+    """The rows as a text (or markdown) table; '*' marks a row on the front of the headline
+    measure (``pareto.HEADLINE``: the cube's Delta_t sigma_22 against its time),
     the last column names every front the row is on.  Values are means over the seeds."""
     head = [name for name, _ in COLUMNS] + ["front"]
     lines = []

@@ -39,7 +39,9 @@ MEASURES = [("Dt_e22", "cube", ("strain_line", "Delta_t_relaxed"), abs),
             ("E_ratio", "block", ("young", "E_ratio"), lambda v: abs(v - 1)),
             ("nu_err", "block", ("poisson", "error"), abs),
             ("fmax_block", "block", lambda r: r["relaxation"]["fmax"], abs)]
-HEADLINE = ("Dt_s22", "E_ratio")  # the star of the table: on the front of the cube's stress or the block's E error
+# the star of the table: on the front of the paper's headline measure, the cube's Hardy stress error
+# against its time (the block's measures repeat over the probe radius, so their fronts hold ties)
+HEADLINE = ("Dt_s22",)
 STAGES = ("network", "tuning", "relax", "hardy", "measure")
 
 

@@ -25,6 +25,7 @@ CUBE_SPRINGS = 54_000  # the paper cube, on which EFFECTS' seconds were measured
 # steps grow with the distance a disturbance travels): 16^3 cube 0.61-0.81 s / 0.66 s estimated,
 # the 35 x 7.5 x 7.5 block 1.1 / 0.69, docs/scale.md's 60^3 108 / 133 and 97^3 808 / 914 (CPU s)
 RELAX_SECONDS = {"newton": 0.1, "fire": 0.3, "lbfgs": 0.3}
+MIN_EFFECT_SECONDS = 0.005  # the interpreter's share of any effect (a 4^3 cube: 0.18 s CPU for 12 effects)
 CUBE_SIDE = 10.0 / 0.46  # the paper cube's side in node spacings (min_dist)
 NETWORK_GROWTH = 1.25  # RSA to 10^4 consecutive rejections: 0.4-0.55 s at 10^3, 2.7-3.0 s at 16^3 (CPU, load 11)
 
@@ -121,7 +122,7 @@ def estimate(scene, seen=None):
             seconds = EFFECTS[name].seconds * scale ** NETWORK_GROWTH
         else:
             seconds = EFFECTS[name].seconds * (1.0 if EFFECTS[name].fixed else scale)
-        rows.append((name, seconds))
+        rows.append((name, max(seconds, MIN_EFFECT_SECONDS)))
     return rows
 
 
