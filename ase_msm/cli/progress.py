@@ -128,17 +128,18 @@ class _Above:
 
 def cold_cache() -> bool:
     """Whether numba's cache holds no compiled force kernel yet: no index file (``*.nbi``) of
-    ``KERNEL_MODULE`` next to it (``__pycache__``) nor under ``NUMBA_CACHE_DIR``.  A glob, no
+    ``KERNEL_MODULE`` under ``NUMBA_CACHE_DIR`` if it is set, else next to it (``__pycache__``).  A glob, no
     numba import: milliseconds."""
     spec = importlib.util.find_spec(KERNEL_MODULE)
     if spec is None or not spec.origin:
         return False
     folder, name = os.path.split(spec.origin)
     stem = os.path.splitext(name)[0]
-    patterns = [os.path.join(folder, "__pycache__", f"{stem}.*.nbi")]
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        patterns.append(os.path.join(os.environ["NUMBA_CACHE_DIR"], "**", f"{stem}.*.nbi"))
-    return not any(glob.glob(pattern, recursive=True) for pattern in patterns)
+    if os.environ.get("NUMBA_CACHE_DIR"):  # numba then caches there only
+        pattern = os.path.join(os.environ["NUMBA_CACHE_DIR"], "**", f"{stem}.*.nbi")
+    else:
+        pattern = os.path.join(folder, "__pycache__", f"{stem}.*.nbi")
+    return not glob.glob(pattern, recursive=True)
 
 
 def compile_notice(quiet=False, stream=None) -> bool:

@@ -252,7 +252,7 @@ class MSMCalculator(Calculator):
             raise SpringCollapseError(
                 f"spring {p} (nodes {tuple(self.springs.pairs_p2[p].tolist())}) has collapsed: length {L_p[p]:.3g} Å "
                 f"against a rest length of {self.arrays.L0_p[p]:.3g} Å (ratio {L_p[p] / self.arrays.L0_p[p]:.3g}, below "
-                f"min_length_ratio = {self.min_length_ratio:g})")
+                f"min_length_ratio={self.min_length_ratio:g})")
         self._pass = last
         return last
 

@@ -41,7 +41,7 @@ def test_every_option_has_help_with_its_default():
     parser = cli.build_parser()
     for name, sub in parser._subparsers._group_actions[0].choices.items():
         text = sub.format_help()
-        assert "--quiet" in text and ("--db" in text) == (name != "elastic"), name  # elastic: no state to store
+        assert "--quiet" in text and ("--db" in text) == (name not in ("elastic", "network")), name  # no state to store
         for action in sub._actions:
             if action.option_strings and action.dest != "help":
                 assert action.help, (name, action.dest)

@@ -79,3 +79,5 @@ def test_cold_cache_follows_the_index_files(tmp_path, monkeypatch):
     (tmp_path / "__pycache__" / "fake_kernels.two_pass-1.py311.nbi").write_bytes(b"")
     assert not cold_cache()
     assert not compile_notice(stream=io.StringIO())
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "elsewhere"))  # numba caches only there then
+    assert cold_cache()

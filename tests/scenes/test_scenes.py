@@ -261,7 +261,7 @@ def test_spring_forces_sweep_writes_figure3_files(tmp_path, monkeypatch):
     assert all(os.path.getsize(p) > 10_000 for p in glob.glob("*.png"))
     mid = read("small_0.0_springs.xyz")
     metrics = [r["metrics"]["spring_forces"] for _, r in results]
-    assert len(mid) == metrics[0]["springs"]
+    assert len(mid) == metrics[0]["springs_written"] < metrics[0]["springs"]  # the slab's springs only
     assert np.allclose(mid.arrays["total"], mid.arrays["direct"] + mid.arrays["dispersive"])
     assert metrics[0]["max_abs_dispersive"] > 0 and metrics[1]["max_abs_dispersive"] == 0.0  # D = -3/8, D = 0
     with pytest.raises(FileExistsError, match="small_springs_sweep.png exists; pass --overwrite"):
