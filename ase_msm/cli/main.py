@@ -29,6 +29,8 @@ from .args import (
     seed,
     strain,
 )
+from .network_command import add_command as add_network_command
+from .progress import compile_notice
 from .scene_commands import add_commands as add_scene_commands
 from .tables import elastic_report
 
@@ -61,8 +63,11 @@ def _elastic(args):
     print(elastic_report(result))
     if args.json:
         from ..base.atomic import write_atomically
+        from ..base.versions import versions
 
-        data = dict(network=args.network, n_nodes=len(atoms), n_springs=len(calc.springs), **result.todict())
+        data = dict(network=args.network, n_nodes=len(atoms), n_springs=len(calc.springs), **result.todict(),
+                    input=dict(network=args.network, D=args.D, nu=args.nu, affine=args.affine, D_used=calc.D),
+                    versions=versions())
         write_atomically(args.json, lambda handle: json.dump(data, handle, indent=1, default=float),
                          overwrite=args.overwrite)
         print(f"wrote {args.json}")
@@ -124,7 +129,11 @@ def build_parser() -> argparse.ArgumentParser:
     young.add_argument("--strain", type=strain, default=-0.01, help="strain along x (negative: compression)")
     young.add_argument("--seed", type=seed, default=1, help="random seed of the network")
     young.add_argument("--plot", default="young_sweep.png", help="with --sweep: plot file ('' for none)")
+    for parser_ in (cube, var, young):
+        parser_.add_argument("--plan", action="store_true", help="print the scenes, their time and peak memory; "
+                             "run nothing")
     add_scene_commands(sub, _subcommand)  # run SCENE.toml, pareto
+    add_network_command(sub)  # network OUT.npz
     elastic = _subcommand(sub, "elastic", "the 6 x 6 elastic tensor of a periodic network, affine and relaxed, "
                           "with K, G, E, nu", _elastic, ("json",))
     elastic.add_argument("network", type=network_file, help="periodic network file (Network.save's .npz)")
@@ -145,6 +154,8 @@ def main(argv=None) -> int:
     if args.command == "young" and not args.sweep:
         args.plot = ""  # only the sweep draws
     check_outputs(args.command_parser, args, *args.outputs)
+    if not (getattr(args, "plan", False) or getattr(args, "from_samples", None)):
+        compile_notice(args.quiet)  # a cold numba cache: say so before the first long silence
     try:
         with quiet(args):
             return args.run(args)

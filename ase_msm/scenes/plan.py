@@ -4,19 +4,30 @@
 earlier result under the same key, and the estimate of a sweep counts each key once.
 """
 import json
+import math
+import os
 
 import numpy as np
 
+from ..base.memory import free_memory, gigabytes
 from ..tuning.registry import VARIANTS
 from .effects import EFFECTS
 from .outputs import OUTPUTS, loaded
-from .spec import material_of
+from .spec import SceneError, material_of
+
+
+class MemoryLimitError(SceneError):
+    """A scene whose estimated peak memory exceeds what it may use (the message has both figures)."""
 
 CUBE_SPRINGS = 54_000  # the paper cube, on which EFFECTS' seconds were measured
-# the relaxation on the paper cube by solver (seconds), and its growth ~ springs^GROWTH
-# (Newton: its Krylov iterations grow too; FIRE / LBFGS: steps ~ the box side)
-RELAX_SECONDS = {"newton": 0.1, "fire": 0.6, "lbfgs": 0.6}
-GROWTH = {"newton": 1.3, "fire": 4.0 / 3.0, "lbfgs": 4.0 / 3.0}
+# the relaxation on the paper cube by solver (seconds; FIRE / LBFGS to fmax 1e-5), growing as
+# springs x the longest side in node spacings (Newton: its Krylov iterations; FIRE / LBFGS: its
+# steps grow with the distance a disturbance travels): 16^3 cube 0.61-0.81 s / 0.66 s estimated,
+# the 35 x 7.5 x 7.5 block 1.1 / 0.69, docs/scale.md's 60^3 108 / 133 and 97^3 808 / 914 (CPU s)
+RELAX_SECONDS = {"newton": 0.1, "fire": 0.3, "lbfgs": 0.3}
+MIN_EFFECT_SECONDS = 0.005  # the interpreter's share of any effect (a 4^3 cube: 0.18 s CPU for 12 effects)
+CUBE_SIDE = 10.0 / 0.46  # the paper cube's side in node spacings (min_dist)
+NETWORK_GROWTH = 1.25  # RSA to 10^4 consecutive rejections: 0.4-0.55 s at 10^3, 2.7-3.0 s at 16^3 (CPU, load 11)
 
 
 def key(*parts) -> str:
@@ -64,16 +75,30 @@ def size(scene):
     return int(nodes), int(nodes * 7.88 * (net.cutoff / net.min_dist * 0.46 / 0.885) ** 3)
 
 
+def _side(scene):
+    """The network's longest side in node spacings."""
+    net = scene.network
+    if net.kind == "lattice":
+        return float(max(net.shape))
+    if net.kind == "file":
+        return CUBE_SIDE * (size(scene)[1] / CUBE_SPRINGS) ** (1 / 3)
+    return max(net.box) / net.min_dist
+
+
 def _relax_factor(scene):
     """How much harder than the paper cube's 1 % expansion at nu = 0.25 the relaxation is: D != 0
-    (a second pass per force call), a large K / G towards nu = 0.5 (more Krylov iterations and
-    Newton steps) and a large strain (more Newton steps).  Fitted to the Figure 3 sweep (10 %
-    compression; CPU s measured / estimated: nu 0.49 11.0 / 11.9, 0.25 0.20 / 0.20, 0 0.36 /
-    0.40, -0.99 0.49 / 0.40)."""
+    (a second pass per force call: x1.8), a large K / G towards nu = 0.5 (more Krylov
+    iterations: x (K/G ratio) under a uniaxial load, which shears; under an expansion from x1 at
+    1 % strain to the full ratio at 10 %) and a large strain (1 + log10(strain / 1 %)).  Fitted
+    to CPU seconds measured / estimated: the cube at 1 % expansion, nu 0.25 0.07-0.12 / 0.10,
+    nu 0.4 0.16 / 0.18; the block, nu 0.4 3.5 / 3.5; the Figure 3 sweep (10 % compression), nu 0.49
+    11.0 / 10.7, 0.25 0.20 / 0.20, 0 0.36 / 0.36, -0.99 0.49 / 0.36."""
     nu = material_of(scene).nu
-    stiffness_ratio = (1 + nu) / (1 - 2 * nu) / 2.5  # (K / G) / (K / G at nu = 0.25)
-    factor = max(stiffness_ratio, 1.0) * (1.0 if abs(nu - 0.25) < 1e-12 else 2.0)
-    return factor * (1.0 + max(np.log10(abs(scene.load.strain) / 0.01), 0.0))
+    decades = min(max(np.log10(abs(scene.load.strain) / 0.01), 0.0), 1.0)
+    exponent = 1.0 if scene.load.kind == "uniaxial" else decades
+    stiffness_ratio = max((1 + nu) / (1 - 2 * nu) / 2.5, 1.0)  # (K / G) / (K / G at nu = 0.25)
+    dispersive = 1.0 if abs(nu - 0.25) < 1e-12 else 1.8
+    return dispersive * stiffness_ratio ** exponent * (1.0 + max(np.log10(abs(scene.load.strain) / 0.01), 0.0))
 
 
 def estimate(scene, seen=None):
@@ -90,11 +115,72 @@ def estimate(scene, seen=None):
                 continue
             seen.add(keys[name])
         if name == "relax":
-            seconds = RELAX_SECONDS[scene.solver.name] * scale ** GROWTH[scene.solver.name] * _relax_factor(scene)
+            seconds = RELAX_SECONDS[scene.solver.name] * scale * _side(scene) / CUBE_SIDE * _relax_factor(scene)
+            if scene.solver.name != "newton":  # first-order steps ~ the decades of force reduction (1e-5: 5)
+                seconds *= max(np.log10(1.0 / scene.solver.fmax), 1.0) / 5.0
+        elif name == "network" and scene.network.kind == "random":  # a fixed rejection count: slower per node as it grows
+            seconds = EFFECTS[name].seconds * scale ** NETWORK_GROWTH
         else:
             seconds = EFFECTS[name].seconds * (1.0 if EFFECTS[name].fixed else scale)
-        rows.append((name, seconds))
+        rows.append((name, max(seconds, MIN_EFFECT_SECONDS)))
     return rows
+
+
+# Peak memory: the interpreter with numpy, scipy, ase and the compiled kernels loaded
+# (BASE_BYTES; matplotlib adds PLOT_BYTES for an output that draws), plus bytes per spring
+# at the peak of each effect (the network, its table and the atoms alive then included),
+# fitted to the peak RSS of fresh processes on the example scenes at two sizes
+# (``benchmarks/bench_memory.py``; the table is in docs/scenes.md) and, for the network and
+# the Newton relaxation, to docs/scale.md's 12M-spring peak (226 B per spring).  An effect
+# not listed holds no more than the network does.
+BASE_BYTES = 230e6
+PLOT_BYTES = 60e6
+BYTES_PER_SPRING = {"network": 200.0, "tuning kL-tune": 400.0, "tuning ikL-tune": 1500.0,
+                    "tuning elastic-tune": 1500.0, "elastic": 1500.0, "bonds nodes": 1800.0, "node stress": 1800.0,
+                    "spring_forces": 400.0, "trajectory": 300.0}
+RELAX_BYTES_PER_SPRING = {"newton": 230.0, "fire": 200.0, "lbfgs": 500.0}
+
+
+def peak_memory(scene) -> float:
+    """Estimated peak resident memory (bytes) of running ``scene``: ``BASE_BYTES`` (and
+    ``PLOT_BYTES`` if an output draws) plus the largest per-spring figure among the effects
+    it needs (the Hardy node matrix grows with the probe radius cubed)."""
+    _, springs = size(scene)
+    per_spring = max(_bytes_per_spring(scene, name) for name in effects(scene))
+    draws = any(suffix.endswith(".png") for o in scene.outputs for suffix in OUTPUTS[o].files)
+    return BASE_BYTES + (PLOT_BYTES if draws else 0.0) + per_spring * springs
+
+
+def _bytes_per_spring(scene, name):
+    if name == "relax":
+        return RELAX_BYTES_PER_SPRING[scene.solver.name]
+    figure = BYTES_PER_SPRING.get(name, BYTES_PER_SPRING["network"])
+    if name in ("bonds nodes", "node stress"):
+        figure = BYTES_PER_SPRING["network"] + (figure - BYTES_PER_SPRING["network"]) * (scene.hardy.radius / 1.5) ** 3
+    return figure
+
+
+def check_memory(scene, free=None):
+    """Refuse (MemoryLimitError) a scene whose estimated peak exceeds the memory allowed:
+    ``limits.memory_gb`` if set, else the machine's free memory (``free``: bytes, for tests)."""
+    need = peak_memory(scene)
+    limit_gb = scene.limits.memory_gb
+    allowed = limit_gb * 1e9 if limit_gb > 0 else (free_memory() if free is None else free)
+    if need > allowed:
+        nodes, springs = size(scene)
+        where = (f"the limit limits.memory_gb = {limit_gb:g}" if limit_gb > 0 else
+                 f"the {gigabytes(allowed)} this machine has free")
+        raise MemoryLimitError(
+            f"scene {scene.name!r}: ~{nodes} nodes, ~{springs} springs need about {gigabytes(need)} at the peak "
+            f"(estimate, plan.peak_memory), more than {where}; make the network smaller, or set "
+            f"limits.memory_gb = {math.ceil(need / 1e8 * 1.2) / 10:g} (--memory-limit GB) to run it anyway")
+    return need
+
+
+def wall_seconds(cpu_seconds: float) -> float:
+    """What ``cpu_seconds`` of single-threaded work takes in wall time at the current load:
+    x (load average + 1) / cores when the cores are oversubscribed."""
+    return cpu_seconds * max(1.0, (os.getloadavg()[0] + 1.0) / (os.cpu_count() or 1))
 
 
 def sweep_seconds(scenes) -> float:
@@ -115,4 +201,12 @@ def describe(scene):
     lines += [f"  {name:<22} ~{seconds:8.3f} s" for name, seconds in rows]
     lines.append(f"  {'total':<22} ~{sum(s for _, s in rows):8.3f} s  (estimate from the paper cube on this "
                  "machine, scaled by the spring count and, for the relaxation, by nu, D and the strain)")
+    lines.append(f"  {'wall time now':<22} ~{wall_seconds(sum(s for _, s in rows)):8.3f} s  (at the load average "
+                 f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores: the estimate x max(1, (load + 1) / cores))")
+    lines.append(f"  {'peak memory':<22} ~{peak_memory(scene) / 1e9:8.3f} GB (estimate; {gigabytes(free_memory())} free "
+                 "now" + (f", limit {scene.limits.memory_gb:g} GB" if scene.limits.memory_gb > 0 else "") + ")")
+    try:
+        check_memory(scene)
+    except MemoryLimitError as error:
+        lines.append(f"  REFUSED at run time: {error}")
     return "\n".join(lines)
