@@ -1,0 +1,69 @@
+"""Removed springs: the compacted arrays against a fresh table without them (the broken-spring rule)."""
+import numpy as np
+import pytest
+
+from ase_msm.kernel.breakable import ActiveSprings, BreakingCalculator
+from ase_msm.kernel.forces import KernelPass, SpringArrays
+from ase_msm.model.material import Material
+from ase_msm.model.network import random_network
+from ase_msm.model.springs import SpringTable
+
+
+@pytest.fixture(scope="module")
+def block():
+    net = random_network(box=(3.0, 3.0, 3.0), seed=4)
+    springs = net.with_stiffness(Material(K=100.0, nu=0.1), rule="kL")  # k L0^2 not uniform per node
+    x_n3 = net.positions + np.random.default_rng(1).normal(0, 0.02, net.positions.shape)
+    return net, springs, x_n3
+
+
+def _reduced(springs, keep_p):
+    return SpringTable(springs.pairs_p2[keep_p], springs.stiffness_p[keep_p], springs.rest_length_p[keep_p],
+                       n_nodes=springs.n_nodes)
+
+
+@pytest.mark.parametrize("D", [0.0, 0.4, -0.3])
+@pytest.mark.parametrize("backend", ["compiled", "reference"])
+def test_removed_springs_match_the_reduced_table(block, D, backend):
+    _net, springs, x_n3 = block
+    arrays = ActiveSprings(springs, D, backend)
+    rng = np.random.default_rng(2)
+    removed = rng.choice(len(springs), size=len(springs) // 3, replace=False)
+    for chunk in np.array_split(removed, 5):  # several removals, one at a time inside
+        arrays.remove(chunk)
+    keep_p = np.ones(len(springs), bool)
+    keep_p[removed] = False
+    fresh = SpringArrays(_reduced(springs, keep_p), D, backend)
+    np.testing.assert_array_equal(np.sort(arrays.active_table), np.flatnonzero(keep_p))
+    np.testing.assert_array_equal(1.0 / np.maximum(arrays.degree_n, 1e-300) * (arrays.degree_n > 0),
+                                  fresh.inv_degree_n)  # b_n counts the survivors
+    np.testing.assert_allclose(arrays.kl2_sum_n, fresh.kl2_sum_n, rtol=1e-12, atol=1e-12 * fresh.kl2_sum_n.max())
+    mine, theirs = KernelPass(x_n3, arrays), KernelPass(x_n3, fresh)
+    np.testing.assert_allclose(mine.forces, theirs.forces, rtol=1e-12, atol=1e-11)
+    np.testing.assert_allclose(mine.energy, theirs.energy, rtol=1e-12)
+    np.testing.assert_allclose(mine.virial, theirs.virial, rtol=1e-12, atol=1e-11)
+    order = np.argsort(arrays.active_table)  # slot order -> table order of the survivors
+    np.testing.assert_allclose(mine.S_p[order], theirs.S_p, rtol=1e-12, atol=1e-12)
+    assert np.array_equal(arrays.in_table_order(mine.L_p)[keep_p], mine.L_p[order])
+
+
+def test_removal_is_checked_and_the_calculator_follows(block):
+    net, springs, x_n3 = block
+    atoms = net.make_atoms(constrained=False)
+    atoms.positions = x_n3
+    atoms.calc = BreakingCalculator(springs, D=0.3)
+    f_before = atoms.get_forces().copy()
+    atoms.calc.remove_springs([0, 5])
+    f_after = atoms.get_forces()
+    assert not np.allclose(f_before, f_after)  # the results were dropped: the survivors act now
+    keep_p = np.ones(len(springs), bool)
+    keep_p[[0, 5]] = False
+    atoms2 = atoms.copy()
+    atoms2.calc = BreakingCalculator(_reduced(springs, keep_p), D=0.3)
+    np.testing.assert_allclose(f_after, atoms2.get_forces(), rtol=1e-12, atol=1e-11)
+    with pytest.raises(ValueError, match="spring 5 is not an active"):
+        atoms.calc.remove_springs([5])
+    with pytest.raises(ValueError, match="cannot change after springs were removed"):
+        atoms.calc.set(D=0.1)
+    with pytest.raises(ValueError, match="free .non-periodic. tables only"):
+        ActiveSprings(random_network(box=(4.0, 4.0, 4.0), pbc=True).springs, 0.0)
