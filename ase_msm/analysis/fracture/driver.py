@@ -1,0 +1,359 @@
+"""The quasi-static fracture driver: relax, break, relax again, until the specimen fails.
+
+A ``Loading`` holds the ``base`` nodes fixed and moves the ``grip`` nodes rigidly along
+``direction``: by a displacement u (``control="displacement"``) or so that their reaction
+equals a force F (``control="force"``, u found by secant steps on relaxed states).  Each state
+is relaxed by ``static.newton.MSMNewton`` warm-started from the last one (the free nodes'
+displacements scaled to the new load), the springs' load ratios r_p = load_p / strength_p
+(``model.strengths``) are read, and springs break (``kernel.breakable``: out of the kernel and
+of their nodes' b_n):
+
+``protocol="weakest"``  the spring of highest r_p breaks alone, the state is relaxed at the
+    same control value, and again while some r_p >= 1.  When none exceeds, the next control
+    value is the one at which the most loaded spring reaches its strength.
+``protocol="all"``  every spring with r_p >= 1 breaks at once per relaxation.
+
+The breaks at one control value are one *avalanche*.  The next control value is found by
+linear scaling of the last solution, lambda_next = lambda / max_p r_p, as random fuse codes do
+(``scaling="linear"``): exact when the response is linear in the load (a geometrically
+linear problem, D any, no pre-stress: then every r_p scales with lambda), and right to
+first order in the strain otherwise, so the spring that breaks there has r_p = 1 + O(strain);
+should the response soften so that max r_p < 1 - ``LINEAR_SLACK`` there, it scales again
+(no spring breaks more than that below its strength).
+``scaling="solve"`` repeats lambda <- lambda / max r_p on relaxed states until |max r_p - 1|
+< ``ratio_tolerance``, so each break is at its threshold to that tolerance.
+
+After each break, fragments and loose nodes (``topology``) are held and their springs taken
+out (rows of kind "fragment" / "loose").  The run ends with ``status``:
+"separated" (no component joins the grips), "load_dropped" (the reaction fell below
+``drop_fraction`` of its peak), "budget" (``max_breaks`` breaks), "solver_failed" (MSMNewton
+raised; ``reason`` says why) or "interrupted" (KeyboardInterrupt: the result up to the last
+completed break is returned).
+"""
+import dataclasses
+
+import numpy as np
+from ase.constraints import FixAtoms
+
+from ...kernel.breakable import BreakingCalculator
+from ...static.newton import ConvergenceError, MSMNewton, allowed_projectors
+from .topology import components, fragments, joined, loose_nodes
+
+CONTROLS = ("displacement", "force")
+PROTOCOLS = ("weakest", "all")
+SCALINGS = ("linear", "solve")
+STATUSES = ("separated", "load_dropped", "budget", "solver_failed", "interrupted")
+LINEAR_SLACK = 1e-3  # linear scaling scales again while the most loaded spring is this far below its strength
+
+
+class FractureError(ValueError):
+    """A fracture test that cannot run (a load that breaks nothing, bad settings)."""
+
+
+def _choice(name, value, choices):
+    if value not in choices:
+        raise FractureError(f"{name}={value!r}; choose one of {', '.join(choices)}")
+    return value
+
+
+@dataclasses.dataclass
+class Loading:
+    """Hold ``base_n`` (bool mask) fixed, pull ``grip_n`` rigidly along ``direction`` under ``control``."""
+    base_n: np.ndarray
+    grip_n: np.ndarray
+    direction: np.ndarray
+    control: str = "displacement"
+    constraints: list = dataclasses.field(default_factory=list)  # more ase constraints (FixedLine, ...)
+
+    def __post_init__(self):
+        self.base_n, self.grip_n = np.asarray(self.base_n, bool), np.asarray(self.grip_n, bool)
+        if not self.base_n.any() or not self.grip_n.any():
+            raise FractureError("a loading needs at least one base node and one grip node")
+        if (self.base_n & self.grip_n).any():
+            raise FractureError(f"node {int(np.flatnonzero(self.base_n & self.grip_n)[0])} is in both base and grip")
+        e = np.asarray(self.direction, float).reshape(3)
+        if not (np.isfinite(e).all() and np.linalg.norm(e) > 0):
+            raise FractureError(f"direction={e.tolist()} must be a finite non-zero vector")
+        self.direction = e / np.linalg.norm(e)
+        _choice("control", self.control, CONTROLS)
+
+
+@dataclasses.dataclass
+class FractureResult:
+    """A run's history rows, load curve (control, load) and end."""
+    rows: list
+    control: np.ndarray
+    load: np.ndarray
+    status: str
+    reason: str
+    fragments: list
+    relaxations: int
+    newton_steps: int
+    broken_p: np.ndarray  # table indices of the broken springs, in break order
+
+    @property
+    def breaks(self) -> int:
+        return int(self.broken_p.size)
+
+    @property
+    def peak(self) -> tuple[float, float]:
+        """(peak load, its control value)."""
+        if self.load.size == 0:
+            return 0.0, 0.0
+        i = int(np.argmax(self.load))
+        return float(self.load[i]), float(self.control[i])
+
+    def work(self, displacement_n=None) -> float:
+        """The work of the grip, the integral of load d u along the curve (trapezoids), eV."""
+        u = self.control if displacement_n is None else displacement_n
+        return float(np.sum(0.5 * (self.load[1:] + self.load[:-1]) * np.diff(u)))
+
+    def avalanche_sizes(self) -> np.ndarray:
+        """Breaks per avalanche (avalanches with at least one break)."""
+        ids = np.array([r["avalanche"] for r in self.rows if r["kind"] == "break"], dtype=np.int64)
+        return np.bincount(ids)[np.unique(ids)] if ids.size else ids
+
+
+class FractureRun:
+    """One quasi-static test (module docstring) of ``atoms`` (rest positions; free body) with
+    ``springs`` and ``strengths``, dispersion ``D``, under ``loading``.
+
+    Parameters
+    ----------
+    atoms : ase.Atoms
+        The specimen at rest (copied; its constraints are replaced by the loading's).
+    springs, strengths, D, loading
+        The table, its ``model.strengths.Strengths``, the dispersion, a ``Loading``.
+    protocol, scaling : str
+        "weakest" or "all"; "linear" or "solve".
+    max_breaks : int or None
+        The break budget (None: every spring).
+    drop_fraction : float
+        Stop once the reaction falls below this fraction of its peak (0: never).
+    first_strain : float
+        The probe: a first grip displacement of this fraction of the specimen's extent.
+    fmax : float or None
+        MSMNewton's force tolerance (None: 1e-10 of the mean k L0).
+    history : HistoryFile or None
+        Rows are appended as they happen.
+    on_state : callable or None
+        Called as ``on_state(run)`` after every relaxed state (trajectory frames).
+    """
+
+    def __init__(self, atoms, springs, strengths, D, loading, protocol="weakest", scaling="linear", max_breaks=None,
+                 drop_fraction=0.1, first_strain=1e-3, fmax=None, history=None, on_state=None,
+                 ratio_tolerance=1e-6, max_newton_steps=200):
+        strengths.check_table(springs)
+        self.protocol = _choice("protocol", protocol, PROTOCOLS)
+        self.scaling = _choice("scaling", scaling, SCALINGS)
+        if not (0.0 <= float(drop_fraction) < 1.0):
+            raise FractureError(f"drop_fraction={drop_fraction!r} must lie in [0, 1)")
+        if max_breaks is not None and int(max_breaks) < 1:
+            raise FractureError(f"max_breaks={max_breaks!r} must be at least 1")
+        self.atoms = atoms.copy()
+        self.atoms.calc = BreakingCalculator(springs, D=D)
+        self.springs, self.strengths, self.loading = springs, strengths, loading
+        self.max_breaks = len(springs) if max_breaks is None else int(max_breaks)
+        self.drop_fraction, self.ratio_tolerance = float(drop_fraction), float(ratio_tolerance)
+        self.max_newton_steps = int(max_newton_steps)
+        self.reference_n3 = self.atoms.positions.copy()
+        extent = np.ptp(self.reference_n3 @ loading.direction)
+        self.first_u = float(first_strain) * max(extent, float(np.mean(springs.rest_length_p)))
+        self.fmax = 1e-10 * float(np.mean(springs.stiffness_p * springs.rest_length_p)) if fmax is None else fmax
+        self.history, self.on_state = history, on_state
+        self.held_n = loading.base_n | loading.grip_n
+        self.out_n = np.zeros(len(atoms), bool)
+        self.u = self.last_u = 0.0
+        self.load = 0.0
+        self.rows, self.curve, self.fragment_sizes, self.broken = [], [], [], []
+        self.avalanche = -1
+        self.relaxations = self.newton_steps = 0
+        self._constrain()
+
+    @property
+    def calc(self) -> BreakingCalculator:
+        return self.atoms.calc
+
+    def _constrain(self):
+        self.atoms.set_constraint([FixAtoms(mask=self.held_n | self.out_n), *self.loading.constraints])
+
+    def relax(self, u):
+        """Relax with the grip at displacement ``u`` (warm start: the last displacements scaled); the reaction."""
+        x_n3 = self.atoms.positions
+        scale = u / self.last_u if self.last_u > 0 else 0.0
+        free_n = ~(self.held_n | self.out_n)
+        x_n3[free_n] = self.reference_n3[free_n] + scale * (x_n3[free_n] - self.reference_n3[free_n])
+        grip = self.loading.grip_n
+        x_n3[grip] = self.reference_n3[grip] + u * self.loading.direction
+        self.atoms.positions = x_n3
+        if free_n.any():
+            optimizer = MSMNewton(self.atoms, logfile=None)
+            optimizer.run(fmax=self.fmax, steps=self.max_newton_steps)
+            self.newton_steps += optimizer.nsteps
+            if not optimizer.converged():
+                raise ConvergenceError(f"MSMNewton did not reach fmax={self.fmax:.3g} in {self.max_newton_steps} steps")
+        self.relaxations += 1
+        self.u = self.last_u = float(u)
+        f_n3 = self.calc.kernel_pass(self.atoms, springs=True).forces  # S_p, L_p too: ratios() reuses them
+        self.load = float(-np.sum(f_n3[grip] @ self.loading.direction))
+        self.curve.append((self.u, self.load))
+        if self.on_state is not None:
+            self.on_state(self)
+        return self.load
+
+    def hold_force(self, F, relaxed=True):
+        """Relax at the grip displacement whose reaction is ``F``: u <- u F / load(u) from the
+        relaxed state (``relaxed``) or after one relaxation at the current u; exact in one step
+        for a linear response."""
+        f = self.load if relaxed else self.relax(self.u)
+        for _ in range(60):
+            if abs(f - F) <= 1e-10 * abs(F):
+                return f
+            f = self.relax(self.u * F / f if f > 0 else 2.0 * self.u)
+        raise ConvergenceError(f"no grip displacement found with the reaction {F:.6g} (last {f:.6g} at u = {self.u:.6g})")
+
+    def ratios(self):
+        """Load ratios of the active springs (slot order)."""
+        arrays = self.calc.arrays
+        S_p, L_p = self.calc.spring_tensions(self.atoms)
+        return self.strengths.load_ratio(S_p, L_p, arrays.L0_p, self.strengths.threshold_p[arrays.active_table])
+
+    def _level(self):
+        """The control value applied now: u, or the force held."""
+        return self.u if self.loading.control == "displacement" else self.load
+
+    def _apply(self, level, relaxed=True):
+        return self.relax(level) if self.loading.control == "displacement" else self.hold_force(level, relaxed)
+
+    def _next_level(self, r_max):
+        """Raise the load until the most loaded spring reaches its strength (module docstring)."""
+        self.avalanche += 1
+        self._apply(self._level() / r_max)
+        for _ in range(50):
+            r_max = float(self.ratios().max())
+            if (self.scaling == "linear" and r_max >= 1.0 - LINEAR_SLACK) or abs(r_max - 1.0) < self.ratio_tolerance:
+                break
+            self._apply(self._level() / r_max)
+
+    def _record(self, slots, kind, ratio_s, x_n3):
+        arrays = self.calc.arrays
+        table = arrays.active_table[slots].copy()
+        a_s, b_s = arrays.a_p[slots].copy(), arrays.b_p[slots].copy()
+        d_s3 = x_n3[b_s] - x_n3[a_s]
+        u_s3 = d_s3 / np.linalg.norm(d_s3, axis=1)[:, None]
+        for i, t in enumerate(table.tolist()):
+            row = {"step": len(self.rows), "avalanche": max(self.avalanche, 0), "control": self._level(), "load": self.load,
+                       "spring": t, "a": int(a_s[i]), "b": int(b_s[i]), "ux": float(u_s3[i, 0]), "uy": float(u_s3[i, 1]),
+                       "uz": float(u_s3[i, 2]), "ratio": float(ratio_s[i]), "kind": kind}
+            self.rows.append(row)
+            if self.history is not None:
+                self.history.append(row)
+        if kind == "break":
+            self.broken.extend(table.tolist())
+        self.calc.remove_springs(table)
+
+    def _direct_link(self):
+        """True if an active spring joins a grip node to a base node directly."""
+        arrays, grip, base = self.calc.arrays, self.loading.grip_n, self.loading.base_n
+        a_p, b_p = arrays.a_p, arrays.b_p
+        return bool(np.any((grip[a_p] & base[b_p]) | (base[a_p] & grip[b_p])))
+
+    def _detach(self, touched_n):
+        """Hold fragments and loose nodes and take their springs out; False once the load path is cut.
+
+        Removing springs between held nodes makes no fragment and loosens no node, so the
+        component search is skipped then while a spring still joins the grips directly."""
+        arrays, x_n3, n = self.calc.arrays, self.atoms.positions, len(self.atoms)
+        pinned_n = self.held_n | self.out_n
+        if pinned_n[touched_n].all() and self._direct_link():
+            return True
+        while True:
+            _, label_n = components(n, arrays.a_p, arrays.b_p)
+            piece_n = np.isin(label_n, fragments(label_n, pinned_n))
+            check_n = np.zeros(n, bool)
+            check_n[touched_n] = True
+            check_n &= ~(pinned_n | piece_n)
+            loose = (loose_nodes(x_n3, arrays.a_p, arrays.b_p, check_n, allowed_projectors(self.atoms))
+                     if check_n.any() else np.zeros(0, np.int64))
+            degree_n = np.bincount(arrays.a_p, minlength=n) + np.bincount(arrays.b_p, minlength=n)
+            take_n = piece_n & (degree_n > 0)
+            if take_n.any():
+                self.fragment_sizes.append(int(np.count_nonzero(take_n)))
+            self.out_n |= piece_n
+            if not take_n.any() and loose.size == 0:
+                break
+            loose_n = np.zeros(n, bool)
+            loose_n[loose] = True
+            for kind, nodes_n in (("fragment", take_n), ("loose", loose_n)):
+                slots = np.flatnonzero(nodes_n[arrays.a_p] | nodes_n[arrays.b_p])
+                if slots.size:
+                    touched_n = np.concatenate([touched_n, arrays.a_p[slots], arrays.b_p[slots]])
+                    self._record(slots, kind, np.zeros(slots.size), x_n3)
+            self.out_n |= loose_n
+            pinned_n = self.held_n | self.out_n
+        self._constrain()
+        return joined(label_n, self.loading.grip_n, self.loading.base_n)
+
+    def _break(self, r_s, after_level):
+        """Break per the protocol; False once the load path is cut."""
+        if self.protocol == "weakest" or after_level:
+            slots = np.array([int(np.argmax(r_s))]) if self.protocol == "weakest" else np.flatnonzero(r_s >= 1.0)
+            if slots.size == 0:  # "all" after linear scaling of a slightly non-linear response
+                slots = np.array([int(np.argmax(r_s))])
+        else:
+            slots = np.flatnonzero(r_s >= 1.0)
+        slots = slots[: self.max_breaks - len(self.broken)]
+        arrays = self.calc.arrays
+        touched = np.concatenate([arrays.a_p[slots], arrays.b_p[slots]])
+        self._record(slots, "break", r_s[slots], self.atoms.positions)
+        return self._detach(touched)
+
+    def run(self) -> FractureResult:
+        """Load to failure; the FractureResult (status in ``STATUSES``)."""
+        status, reason = None, ""
+        try:
+            self.relax(self.first_u)
+            r_s = self.ratios()
+            if r_s.size == 0 or not r_s.max() > 0:
+                raise FractureError("the load breaks nothing: no spring is loaded toward its strength "
+                                    f"({self.strengths.criterion}, {'any sign' if self.strengths.compression else 'tension only'})")
+            peak = self.load
+            while status is None:
+                after_level = r_s.max() < 1.0
+                if after_level:
+                    self._next_level(float(r_s.max()))
+                    r_s = self.ratios()
+                peak = max(peak, self.load)
+                if not self._break(r_s, after_level):
+                    status, reason = "separated", "no spring path joins the grips"
+                    break
+                self._apply(self._level(), relaxed=False)
+                peak = max(peak, self.load)
+                if len(self.broken) >= self.max_breaks:
+                    status, reason = "budget", f"{self.max_breaks} breaks"
+                elif self.loading.control == "displacement" and self.drop_fraction > 0 and self.load < self.drop_fraction * peak:
+                    status, reason = "load_dropped", f"load {self.load:.4g} below {self.drop_fraction} of the peak {peak:.4g}"
+                elif self.calc.arrays.n_active == 0:
+                    status, reason = "separated", "no spring left"
+                else:
+                    r_s = self.ratios()
+                    if r_s.size == 0:
+                        status, reason = "separated", "no spring left"
+        except ConvergenceError as error:
+            status, reason = "solver_failed", str(error)
+        except KeyboardInterrupt:
+            status, reason = "interrupted", f"interrupted after {len(self.broken)} breaks"
+        curve = np.array(self.curve, float).reshape(-1, 2)
+        return FractureResult(self.rows, curve[:, 0], curve[:, 1], status, reason, self.fragment_sizes,
+                              self.relaxations, self.newton_steps, np.array(self.broken, np.int64))
+
+    def damage_n(self) -> np.ndarray:
+        """Per node: the fraction of its springs that broke (0 intact, 1 all broken)."""
+        n = len(self.atoms)
+        broken = np.asarray(self.broken, np.int64)
+        pairs = self.springs.pairs_p2[broken]
+        count_n = np.bincount(pairs[:, 0], minlength=n) + np.bincount(pairs[:, 1], minlength=n)
+        degree_n = self.springs.degree_n
+        return np.divide(count_n, degree_n, out=np.zeros(n), where=degree_n > 0)
+
+
