@@ -24,6 +24,7 @@ from ..model.network import Network, cubic_lattice_network, random_network
 from ..static.newton import MSMNewton, curvature_scale
 from ..tuning.registry import VARIANTS
 from . import writers
+from .fracture_effect import fracture_test
 from .outputs import OUTPUTS, loaded
 from .spec import SceneError, material_of
 
@@ -227,6 +228,7 @@ EFFECTS = {e.name: e for e in (
                                                            ctx.network.box), 0.002),
     Effect("spring_forces", lambda ctx: writers.spring_forces(ctx.atoms, ctx.scene.files.slab,
                                                               ctx.paths["spring_forces"], ctx.overwrite), 1.0),
+    Effect("fracture", fracture_test, 300.0),  # the 54k-spring notched bar to separation: docs/fracture.md
     Effect("trajectory", lambda ctx: writers.write_trajectory(
         ctx.paths["trajectory"], ctx.scaled_frame, springview.result_frame(ctx.atoms), overwrite=ctx.overwrite), 0.03),
 )}

@@ -40,6 +40,8 @@ class Output:
         Suffixes of the files it writes, after ``files.prefix``.
     keeps_scaled_frame : bool
         Keeps the scaled (loaded, unrelaxed) state's frame (a trajectory's first frame).
+    own_load : bool
+        Loads the body itself (the fracture test): the scene's load and relaxation are not run for it.
     """
 
     name: str
@@ -51,6 +53,7 @@ class Output:
     periodic: bool = False
     files: tuple = ()
     keeps_scaled_frame: bool = False
+    own_load: bool = False
 
 
 def _profile(ctx, quantity, scaled, relaxed, theory):
@@ -102,6 +105,10 @@ OUTPUTS = {o.name: o for o in (
            ("spring_forces",), lambda ctx: ctx.values["spring_forces"], files=("_springs.png", "_springs.xyz")),
     Output("trajectory", "the scaled and relaxed frames as an ASE trajectory", ("trajectory",),
            lambda ctx: ctx.values["trajectory"], files=(".traj",), keeps_scaled_frame=True),
+    Output("fracture", "a quasi-static fracture test ([fracture]): peak load, work, breaks, status, anisotropy, "
+           "kink angle; the break history (CSV, JSON), crack and load PNGs, damage frames, broken springs (VTK)",
+           ("fracture",), lambda ctx: ctx.values["fracture"], own_load=True,
+           files=("_breaks.csv", "_breaks.json", "_crack.png", "_load.png", "_damage.extxyz", "_broken.vtp")),
     Output("elastic", "the 6 x 6 elastic tensor of the periodic network, affine and relaxed, and its moduli",
            ("elastic",), lambda ctx: ctx.values["elastic"], unloaded=True, periodic=True),
 )}
@@ -110,7 +117,7 @@ UNLOADED = tuple(name for name, o in OUTPUTS.items() if o.unloaded)
 
 def loaded(scene):
     """The scene's outputs that load the body (all but the unloaded ones)."""
-    return [o for o in scene.outputs if not OUTPUTS[o].unloaded]
+    return [o for o in scene.outputs if not (OUTPUTS[o].unloaded or OUTPUTS[o].own_load)]
 
 
 def paths(scene, overwrite=False):

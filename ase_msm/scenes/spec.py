@@ -5,8 +5,10 @@ import json
 import sys
 from dataclasses import dataclass, field
 
+from ..analysis.fracture.driver import CONTROLS, PROTOCOLS, SCALINGS
 from ..base.checks import FMAX_FLOOR
 from ..model.material import Material
+from ..model.strengths import CRITERIA, DISTRIBUTIONS
 from ..tuning.registry import OPTIONS as TUNING_OPTIONS
 from ..tuning.registry import VARIANTS as VARIANT_REGISTRY
 from .outputs import OUTPUTS as OUTPUT_REGISTRY
@@ -77,6 +79,26 @@ class HardySpec:
 
 
 @dataclass
+class FractureSpec:  # the fracture output's test (ase_msm.analysis.fracture; docs/fracture.md)
+    criterion: str = "strain"
+    compression: bool = False  # springs break in compression too
+    distribution: str = "uniform"
+    strength: float = 0.01  # the characteristic strength (strain, or force in eV/Å)
+    width: float = 0.5  # uniform: relative width, in [0, 2)
+    modulus: float = 4.0  # weibull: the modulus m
+    seed: int = 1  # the strengths' own seed
+    protocol: str = "weakest"
+    control: str = "displacement"
+    scaling: str = "linear"
+    pull: str = "tension"  # the grips pull (tension) or push (compression) along x
+    notch_depth: float = 0.25  # edge notch from y = 0 at x = L/2, as a fraction of the box's y
+    notch_angle: float = 0.0  # degrees from the mode I orientation (the y axis), toward +x
+    max_breaks: int = 0  # the break budget (0: none)
+    drop_fraction: float = 0.1  # stop when the load falls below this fraction of its peak
+    frames: int = 0  # a damage frame every this many breaks (0: the last only)
+
+
+@dataclass
 class FilesSpec:
     prefix: str = "scene"
     slab: float = 1.0  # spring_forces: thickness of the slab through the middle (z), in Angstrom
@@ -93,6 +115,7 @@ class Scene:
     solver: SolverSpec = field(default_factory=SolverSpec)
     hardy: HardySpec = field(default_factory=HardySpec)
     files: FilesSpec = field(default_factory=FilesSpec)
+    fracture: FractureSpec = field(default_factory=FractureSpec)
     sweep: dict = field(default_factory=dict)
 
     def to_dict(self):
@@ -103,13 +126,17 @@ class Scene:
 
 
 SECTIONS = {"network": NetworkSpec, "material": MaterialSpec, "stiffness": StiffnessSpec, "load": LoadSpec,
-            "solver": SolverSpec, "hardy": HardySpec, "files": FilesSpec}
+            "solver": SolverSpec, "hardy": HardySpec, "files": FilesSpec, "fracture": FractureSpec}
 CHOICES = {"network.kind": ("random", "lattice", "file"), "stiffness.variant": VARIANTS,
            "stiffness.density": ("bulk", "body"), "load.kind": ("expand", "uniaxial"),
            "load.borders": ("frozen", "fixed_x"), "solver.name": ("newton", "fire", "lbfgs"),
-           "hardy.axis": (0, 1, 2), "hardy.component": (0, 1, 2, 3, 4, 5)}
+           "hardy.axis": (0, 1, 2), "hardy.component": (0, 1, 2, 3, 4, 5),
+           "fracture.criterion": CRITERIA, "fracture.distribution": DISTRIBUTIONS, "fracture.protocol": PROTOCOLS,
+           "fracture.control": CONTROLS, "fracture.scaling": SCALINGS, "fracture.pull": ("tension", "compression")}
 POSITIVE = ("network.min_dist", "network.cutoff", "network.max_rejections", "network.spacing", "material.K",
-            "solver.fmax", "solver.max_steps", "hardy.radius", "hardy.points", "files.slab")
+            "solver.fmax", "solver.max_steps", "hardy.radius", "hardy.points", "files.slab",
+            "fracture.strength", "fracture.modulus")
+RANGES = {"fracture.width": (0.0, 2.0), "fracture.notch_depth": (0.0, 1.0), "fracture.drop_fraction": (0.0, 1.0)}  # [lo, hi)
 
 
 def _fail(source, key, value, reason):
@@ -137,6 +164,10 @@ def _check_value(source, key, value, default):
             _fail(source, key, value, "must be an integer")
         if key in POSITIVE and not value > 0:
             _fail(source, key, value, "must be > 0")
+        if key in RANGES and not RANGES[key][0] <= value < RANGES[key][1]:
+            _fail(source, key, value, f"must lie in [{RANGES[key][0]}, {RANGES[key][1]})")
+        if key in ("fracture.max_breaks", "fracture.frames") and value < 0:
+            _fail(source, key, value, "must be >= 0")
         if key == "solver.fmax" and value < FMAX_FLOOR:
             _fail(source, key, value, f"must be >= {FMAX_FLOOR:g} eV/Å (round-off keeps the forces above it)")
         return type(default)(value)
@@ -216,6 +247,8 @@ def _check_scene(scene, source):
     if scene.network.pbc and loaded(scene):
         _fail(source, "network.pbc", True, f"outputs {loaded(scene)} load the body at its borders; a periodic network "
               f"has none (it takes {', '.join(UNLOADED)})")
+    if "fracture" in scene.outputs:
+        _check_fracture(scene, source)
     if not -1.0 < scene.load.strain < 1.0:
         _fail(source, "load.strain", scene.load.strain, "must lie in (-1, 1)")
     if scene.network.kind == "file" and not scene.network.path:
@@ -229,6 +262,17 @@ def _check_scene(scene, source):
     except ValueError as error:
         key = "material.E" if scene.material.E else "material.nu"
         _fail(source, key, getattr(scene.material, key.split(".")[1]), str(error))
+
+
+def _check_fracture(scene, source):
+    """The fracture output's test must be able to run and to break something."""
+    if scene.network.pbc:
+        _fail(source, "network.pbc", True, "the fracture output pulls the body at its x borders; a periodic "
+              "network has none")
+    f = scene.fracture
+    if f.pull == "compression" and not f.compression:
+        _fail(source, "fracture.pull", f.pull, "this load cannot break anything: springs break in tension only "
+              "(set fracture.compression = true)")
 
 
 def material_of(scene):

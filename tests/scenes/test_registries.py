@@ -26,12 +26,13 @@ def test_run_takes_exactly_the_planned_effects_of_each_output(name, tmp_path, mo
     estimate covers the same list, and only that output's metrics are filed."""
     monkeypatch.chdir(tmp_path)
     load = dict(kind="uniaxial") if OUTPUTS[name].load == "uniaxial" else {}
-    scene = scene_from_dict(dict(SMALL, outputs=[name], load=load, solver=dict(fmax=1e-6)))
+    budget = dict(fracture=dict(max_breaks=3)) if name == "fracture" else {}  # a few breaks show the contract
+    scene = scene_from_dict(dict(SMALL, outputs=[name], load=load, solver=dict(fmax=1e-6), **budget))
     report = run_scene(scene)
     assert report["effects"] == effects(scene) == [e for e, _ in estimate(scene)]
     assert list(report["metrics"]) == [name]
     assert sorted(report["files"]) == ([name] if OUTPUTS[name].files else [])
-    assert ("relax" in report["effects"]) == (not OUTPUTS[name].unloaded)
+    assert ("relax" in report["effects"]) == (not (OUTPUTS[name].unloaded or OUTPUTS[name].own_load))
 
 
 def test_metrics_are_filed_in_the_order_their_effects_finish():

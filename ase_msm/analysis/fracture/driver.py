@@ -312,6 +312,8 @@ class FractureRun:
         """Load to failure; the FractureResult (status in ``STATUSES``)."""
         status, reason = None, ""
         try:
+            if not self._detach(np.arange(len(self.atoms))):  # loose nodes and pieces of the specimen as built
+                raise FractureError("the grips are not joined by springs: nothing carries the load")
             self.relax(self.first_u)
             r_s = self.ratios()
             if r_s.size == 0 or not r_s.max() > 0:

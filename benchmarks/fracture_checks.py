@@ -1,0 +1,151 @@
+"""The fracture checks of docs/fracture.md against known results (measurements, not timed tests).
+
+  bundle   the equal-load-sharing fibre bundle built as a network (parallel springs between
+           rigid plates, force control): the burst-size law D(Delta) ~ Delta^-5/2
+  size     notched-free random bars of three sizes, several seeds: peak stress and the
+           avalanche-size distribution of the random spring model
+  figure2  the inclined-notch test on the cubic lattice and the random network (anisotropy,
+           kink angle against the MTS prediction), several seeds and two nu
+
+Prints markdown tables; ``--json`` writes the numbers too.  Run from the repository root:
+``python benchmarks/fracture_checks.py bundle --fibres 5000 --seeds 4``.
+"""
+import argparse
+import json
+import os
+import time
+
+import numpy as np
+
+from ase_msm.analysis.fracture.cracks import (
+    anisotropy,
+    burst_exponent,
+    crack_normal,
+    els_burst_density,
+    kink_angle,
+    local_normals,
+    mts_kink_angle,
+)
+from ase_msm.analysis.fracture.driver import FractureRun
+from ase_msm.analysis.fracture.specimens import fibre_bundle, notched_bar
+from ase_msm.model.material import Material
+from ase_msm.model.network import cubic_lattice_network, random_network
+from ase_msm.model.strengths import Strengths
+
+
+def bundle(args):
+    sizes, peaks, t0 = [], [], time.process_time()
+    for seed in range(args.seeds):
+        atoms, springs, loading = fibre_bundle(args.fibres)
+        strengths = Strengths.draw(springs, 0.5, "uniform", width=1.999, seed=seed)  # ~ uniform on [0, 1]
+        result = FractureRun(atoms, springs, strengths, 0.0, loading).run()
+        sizes.append(result.avalanche_sizes()[:-1])  # the last burst is the bundle's collapse
+        peaks.append(result.peak[0] / args.fibres)
+    sizes = np.concatenate(sizes)
+    cpu = time.process_time() - t0
+    print("| fibres | seeds | bursts (exact mean) | fit range | exponent | exact ELS over the same bins | "
+          "peak load per fibre (ELS: 0.25) | CPU s |")
+    print("|---|---|---|---|---|---|---|---|")
+    exact_total = args.seeds * args.fibres * els_burst_density(np.arange(1, args.fibres)).sum()
+    out = dict(bursts=int(sizes.size), exact_bursts=float(exact_total), fits=[])
+    for lo in (1, 10):
+        slope, error, centre, density = burst_exponent(sizes, lo, args.largest)
+        exact = els_burst_density(np.rint(centre))
+        w = density * sizes.size  # the same weights: counts per unit size
+        A = np.stack([np.ones_like(centre), np.log(centre)], axis=1)
+        exact_slope = np.linalg.lstsq(A * np.sqrt(w)[:, None], np.log(exact) * np.sqrt(w), rcond=None)[0][1]
+        print(f"| {args.fibres} | {args.seeds} | {sizes.size} ({exact_total:.0f}) | {lo}..{args.largest} | "
+              f"{slope:.3f} +- {error:.3f} | {exact_slope:.3f} | {np.mean(peaks):.4f} +- {np.std(peaks):.4f} | {cpu:.0f} |")
+        out["fits"].append(dict(range=[lo, args.largest], exponent=slope, error=error, exact=float(exact_slope)))
+    _, _, centre, density = burst_exponent(sizes, 1, args.largest)
+    print("\n| Delta (bin centre) | D(Delta)/N measured | exact (Hemmer-Hansen) |\n|---|---|---|")
+    for c, d, e in zip(centre, density * sizes.size / (args.seeds * args.fibres), els_burst_density(np.rint(centre))):
+        print(f"| {c:.1f} | {d:.3e} | {e:.3e} |")
+    return out
+
+
+def _bar(kind, size, seed, nu, angle, width=0.5, value=0.01):
+    material = Material(K=100.0, nu=nu)
+    lx, ly, lz = size
+    if kind == "lattice":
+        net = cubic_lattice_network((int(2 * lx), int(2 * ly), int(2 * lz)), spacing=0.5)
+    else:
+        net = random_network(box=(lx, ly, lz), seed=seed)
+    springs = net.with_stiffness(material)
+    depth = 0.25 * ly
+    atoms, table, loading = notched_bar(net, springs, depth, angle)
+    strengths = Strengths.draw(table, value, "uniform", width=width, seed=100 + seed)
+    run = FractureRun(atoms, table, strengths, material.D, loading, drop_fraction=0.05)
+    t0 = time.process_time()
+    result = run.run()
+    broken = result.broken_p
+    x_n3 = run.reference_n3
+    pairs = table.pairs_p2[broken]
+    mid = 0.5 * (x_n3[pairs[:, 0]] + x_n3[pairs[:, 1]])
+    u = np.array([[r["ux"], r["uy"], r["uz"]] for r in result.rows if r["kind"] == "break"])
+    t = np.array([np.sin(np.radians(angle)), np.cos(np.radians(angle))])
+    tip = np.array([0.5 * lx, 0.0]) + depth * t
+    A, dA = anisotropy(u)
+    normals = local_normals(mid, 1.0)
+    An, dAn = anisotropy(normals) if len(normals) else (float("nan"), float("nan"))
+    return dict(kind=kind, seed=seed, nu=nu, springs=len(table), breaks=result.breaks, status=result.status,
+                peak=result.peak[0], stress=result.peak[0] / (ly * lz), work=result.work(), anisotropy=A,
+                anisotropy_error=dA, normal_anisotropy=An, normal_anisotropy_error=dAn, normal_angle=crack_normal(mid)[1], kink=kink_angle(mid, tip, angle, 0.4 * ly),
+                mts=mts_kink_angle(angle), cpu=time.process_time() - t0,
+                avalanches=result.avalanche_sizes().tolist())
+
+
+def figure2(args):
+    rows = []
+    print("| network | nu | seed | springs | breaks | status | peak (eV/Å) | A directions | A local normals | plane normal to axis (deg) | "
+          "kink (deg) | MTS (deg) | CPU s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for nu in args.nu:
+        for kind in ("lattice", "random"):
+            for seed in range(args.seeds):
+                r = _bar(kind, args.size, seed, nu, args.angle)
+                rows.append(r)
+                print(f"| {kind} | {nu} | {seed} | {r['springs']} | {r['breaks']} | {r['status']} | {r['peak']:.3f} | "
+                      f"{r['anisotropy']:.3f} +- {r['anisotropy_error']:.3f} | "
+                      f"{r['normal_anisotropy']:.3f} +- {r['normal_anisotropy_error']:.3f} | {r['normal_angle']:.1f} | "
+                      f"{r['kink']:.1f} | {r['mts']:.1f} | {r['cpu']:.0f} |", flush=True)
+    return rows
+
+
+def size(args):
+    rows = []
+    print("| box | seed | springs | breaks | peak stress (eV/Å^3) | largest avalanche | CPU s |")
+    print("|---|---|---|---|---|---|---|")
+    for scale in args.scales:
+        box = (2.0 * scale, scale, 0.5 * scale)
+        for seed in range(args.seeds):
+            r = _bar("random", box, seed, 0.25, 0.0, width=1.0)
+            rows.append(dict(r, scale=scale))
+            print(f"| {box} | {seed} | {r['springs']} | {r['breaks']} | {r['stress']:.4f} | "
+                  f"{max(r['avalanches'])} | {r['cpu']:.0f} |", flush=True)
+    return rows
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("check", choices=("bundle", "size", "figure2"))
+    parser.add_argument("--fibres", type=int, default=5000)
+    parser.add_argument("--largest", type=int, default=200, help="the bundle fit's largest burst size")
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--nu", type=float, nargs="+", default=[0.25, -0.5])
+    parser.add_argument("--angle", type=float, default=30.0, help="notch angle from the mode I orientation (deg)")
+    parser.add_argument("--size", type=float, nargs=3, default=[8.0, 4.0, 2.0])
+    parser.add_argument("--scales", type=float, nargs="+", default=[3.0, 4.0, 6.0])
+    parser.add_argument("--json", help="also write the numbers to this file (not over an existing one)")
+    args = parser.parse_args()
+    if args.json and os.path.exists(args.json):
+        parser.error(f"--json {args.json} exists")
+    print(f"threads: OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}, load average {os.getloadavg()[0]:.1f}")
+    out = {"bundle": bundle, "size": size, "figure2": figure2}[args.check](args)
+    if args.json:
+        with open(args.json, "w") as handle:
+            json.dump(out, handle, indent=1, default=float)
+
+
+if __name__ == "__main__":
+    main()
