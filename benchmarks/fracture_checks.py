@@ -48,19 +48,22 @@ def bundle(args):
     print("|---|---|---|---|---|---|---|---|")
     exact_total = args.seeds * args.fibres * els_burst_density(np.arange(1, args.fibres)).sum()
     out = dict(bursts=int(sizes.size), exact_bursts=float(exact_total), fits=[])
+    N = args.seeds * args.fibres
     for lo in (1, 10):
-        slope, error, centre, density = burst_exponent(sizes, lo, args.largest)
-        exact = els_burst_density(np.rint(centre))
-        w = density * sizes.size  # the same weights: counts per unit size
+        slope, error, bins, density = burst_exponent(sizes, lo, args.largest)
+        centre = np.sqrt(bins[:, 0] * (bins[:, 1] - 1))
+        exact = np.array([els_burst_density(np.arange(a, b)).mean() for a, b in bins])  # per fibre, per unit size
+        w = density * sizes.size * np.diff(bins, axis=1)[:, 0]  # the counts: the same weights as the fit
         A = np.stack([np.ones_like(centre), np.log(centre)], axis=1)
         exact_slope = np.linalg.lstsq(A * np.sqrt(w)[:, None], np.log(exact) * np.sqrt(w), rcond=None)[0][1]
         print(f"| {args.fibres} | {args.seeds} | {sizes.size} ({exact_total:.0f}) | {lo}..{args.largest} | "
               f"{slope:.3f} +- {error:.3f} | {exact_slope:.3f} | {np.mean(peaks):.4f} +- {np.std(peaks):.4f} | {cpu:.0f} |")
         out["fits"].append(dict(range=[lo, args.largest], exponent=slope, error=error, exact=float(exact_slope)))
-    _, _, centre, density = burst_exponent(sizes, 1, args.largest)
-    print("\n| Delta (bin centre) | D(Delta)/N measured | exact (Hemmer-Hansen) |\n|---|---|---|")
-    for c, d, e in zip(centre, density * sizes.size / (args.seeds * args.fibres), els_burst_density(np.rint(centre))):
-        print(f"| {c:.1f} | {d:.3e} | {e:.3e} |")
+    _, _, bins, density = burst_exponent(sizes, 1, args.largest)
+    print("\n| Delta | bursts | D(Delta)/N measured | exact (Hemmer-Hansen) |\n|---|---|---|---|")
+    for (a, b), d in zip(bins, density * sizes.size / N):
+        exact = els_burst_density(np.arange(a, b)).mean()
+        print(f"| {a}..{b - 1} | {d * N * (b - a):.0f} | {d:.3e} | {exact:.3e} |")
     return out
 
 

@@ -9,6 +9,11 @@ Per spring p from node a to node b, with extension dL_p = L_p - L0_p:
 node a gets -S_p u_p and node b gets +S_p u_p (u_p the unit vector a -> b), so the net
 force and the net torque vanish exactly.  b_n is the number of springs of node n.
 
+Broken springs (``kernel.breakable``, fracture): a broken spring carries no force in either
+pass and no longer counts in b_n; J_n / b_n and <k L0^2>_n run over the survivors.  The
+dispersion was set for the intact network, so a node that lost springs keeps the material's
+nu only approximately.  The arrays are compacted in place: the loops never see a broken spring.
+
 The lever arm L of Section 3 is taken as the rest length L0 (the paper's L and L0 agree
 to first order in the strain).  With that reading the forces derive from the energy
 

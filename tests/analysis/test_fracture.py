@@ -199,3 +199,25 @@ def test_strengths_round_trip(tmp_path):
     other = Strengths.draw(springs, 0.02, "weibull", modulus=3.0, seed=8)
     assert not np.array_equal(other.threshold_p, strengths.threshold_p)
     assert np.all(Strengths.draw(springs, 0.02, "uniform", width=0.5, seed=1).threshold_p >= 0.015)
+
+
+def test_the_bundle_bursts_follow_the_exact_hemmer_hansen_law():
+    """Burst sizes of force-controlled ELS bundles (thresholds ~ uniform on [0, 1]) against the
+    exact D(Delta) / N, bin by bin within Poisson errors; the law's slope steepens toward -5/2."""
+    from ase_msm.analysis.fracture.cracks import burst_exponent, els_burst_density
+
+    sizes = []
+    for seed in range(2):
+        atoms, springs, loading = fibre_bundle(500)
+        strengths = Strengths.draw(springs, 0.5, "uniform", width=1.999, seed=seed)
+        sizes.append(FractureRun(atoms, springs, strengths, 0.0, loading).run().avalanche_sizes()[:-1])
+    sizes = np.concatenate(sizes)
+    _, _, bins, density = burst_exponent(sizes, 1, 40)
+    counts = density * sizes.size * (bins[:, 1] - bins[:, 0])
+    expected = np.array([1000 * els_burst_density(np.arange(a, b)).sum() for a, b in bins])
+    big = expected >= 5
+    assert big.sum() >= 3
+    assert np.all(np.abs(counts[big] - expected[big]) < 4.0 * np.sqrt(expected[big])), (counts, expected)
+    d = np.array([10.0, 100.0, 1000.0])
+    local = np.diff(np.log(els_burst_density(d))) / np.diff(np.log(d))
+    assert -2.7 < local[0] < local[1] < -2.5  # approaching -5/2 from below

@@ -110,20 +110,22 @@ def els_burst_density(delta, x_c=0.5, points=20001) -> np.ndarray:
     return np.array(out)
 
 
-def burst_exponent(sizes, smallest=1, largest=None, bins_per_decade=5) -> tuple[float, float, np.ndarray, np.ndarray]:
-    """(exponent, its standard error, bin centres, D per unit size) of the burst sizes ``sizes``
-    over [smallest, largest] (module docstring)."""
+def burst_exponent(sizes, smallest=1, largest=None, bins_per_decade=5):
+    """(exponent, its standard error, bins (lo, hi) of integer sizes lo..hi-1, D per unit size)
+    of the burst sizes ``sizes`` over [smallest, largest] (module docstring); D is per burst."""
     sizes = np.asarray(sizes)
     largest = sizes.max() if largest is None else largest
     edges = np.unique(np.floor(np.logspace(np.log10(smallest), np.log10(largest + 1),
                                            int(bins_per_decade * np.log10((largest + 1) / smallest)) + 1)))
     counts, edges = np.histogram(sizes, edges)
+    edges = edges.astype(np.int64)
     width = np.diff(edges)
-    centre = np.sqrt(edges[:-1] * (edges[1:] - 1).clip(min=edges[:-1]))
     keep = counts > 0
-    x, y = np.log(centre[keep]), np.log(counts[keep] / width[keep])
+    centre = np.sqrt(edges[:-1] * (edges[1:] - 1))[keep]  # the geometric middle of lo..hi-1
+    x, y = np.log(centre), np.log(counts[keep] / width[keep])
     w = counts[keep].astype(float)  # 1 / var(log count) for Poisson counts
     A = np.stack([np.ones_like(x), x], axis=1)
     cov = np.linalg.inv(A.T @ (w[:, None] * A))
     coef = cov @ (A.T @ (w * y))
-    return float(coef[1]), float(np.sqrt(cov[1, 1])), centre[keep], counts[keep] / width[keep] / sizes.size
+    bins = np.stack([edges[:-1], edges[1:]], axis=1)[keep]
+    return float(coef[1]), float(np.sqrt(cov[1, 1])), bins, counts[keep] / width[keep] / sizes.size
