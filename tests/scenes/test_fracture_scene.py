@@ -68,3 +68,25 @@ def test_the_cli_run_puts_the_history_in_the_row(tmp_path, monkeypatch):
     with pytest.raises(SystemExit) as exit_info:
         main(["run", str(path), "--set", "fracture.protocol=random"])
     assert exit_info.value.code == 2
+
+
+def test_an_interrupted_scene_keeps_its_history_in_file_and_row(tmp_path, monkeypatch):
+    import ase_msm.analysis.fracture.driver as driver
+
+    monkeypatch.chdir(tmp_path)
+    original, calls = driver.FractureRun.relax, []
+
+    def relax(self, u):
+        calls.append(u)
+        if len(calls) == 6:
+            raise KeyboardInterrupt  # Ctrl-C in the middle of a relaxation
+        return original(self, u)
+
+    monkeypatch.setattr(driver.FractureRun, "relax", relax)
+    path = tmp_path / "bar.toml"
+    path.write_text(scene_from_dict(TINY).to_toml())
+    assert main(["run", str(path), "--db", "bar.db"]) == 0
+    row = next(connect("bar.db").select())
+    assert row.fracture_status == "interrupted"
+    rows = read_history("bar_breaks.csv")
+    assert 0 < len(rows) == row.data["arrays"]["fracture_history_spring"].size

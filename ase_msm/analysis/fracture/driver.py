@@ -30,88 +30,18 @@ out (rows of kind "fragment" / "loose").  The run ends with ``status``:
 raised; ``reason`` says why) or "interrupted" (KeyboardInterrupt: the result up to the last
 completed break is returned).
 """
-import dataclasses
-
 import numpy as np
 from ase.constraints import FixAtoms
 
 from ...kernel.breakable import BreakingCalculator
 from ...static.newton import ConvergenceError, MSMNewton, allowed_projectors
+from .loading import CONTROLS, FractureError, FractureResult, Loading, choice  # noqa: F401  (the driver's API)
 from .topology import components, fragments, joined, loose_nodes
 
-CONTROLS = ("displacement", "force")
 PROTOCOLS = ("weakest", "all")
 SCALINGS = ("linear", "solve")
 STATUSES = ("separated", "load_dropped", "budget", "solver_failed", "interrupted")
 LINEAR_SLACK = 1e-3  # linear scaling scales again while the most loaded spring is this far below its strength
-
-
-class FractureError(ValueError):
-    """A fracture test that cannot run (a load that breaks nothing, bad settings)."""
-
-
-def _choice(name, value, choices):
-    if value not in choices:
-        raise FractureError(f"{name}={value!r}; choose one of {', '.join(choices)}")
-    return value
-
-
-@dataclasses.dataclass
-class Loading:
-    """Hold ``base_n`` (bool mask) fixed, pull ``grip_n`` rigidly along ``direction`` under ``control``."""
-    base_n: np.ndarray
-    grip_n: np.ndarray
-    direction: np.ndarray
-    control: str = "displacement"
-    constraints: list = dataclasses.field(default_factory=list)  # more ase constraints (FixedLine, ...)
-
-    def __post_init__(self):
-        self.base_n, self.grip_n = np.asarray(self.base_n, bool), np.asarray(self.grip_n, bool)
-        if not self.base_n.any() or not self.grip_n.any():
-            raise FractureError("a loading needs at least one base node and one grip node")
-        if (self.base_n & self.grip_n).any():
-            raise FractureError(f"node {int(np.flatnonzero(self.base_n & self.grip_n)[0])} is in both base and grip")
-        e = np.asarray(self.direction, float).reshape(3)
-        if not (np.isfinite(e).all() and np.linalg.norm(e) > 0):
-            raise FractureError(f"direction={e.tolist()} must be a finite non-zero vector")
-        self.direction = e / np.linalg.norm(e)
-        _choice("control", self.control, CONTROLS)
-
-
-@dataclasses.dataclass
-class FractureResult:
-    """A run's history rows, load curve (control, load) and end."""
-    rows: list
-    control: np.ndarray
-    load: np.ndarray
-    status: str
-    reason: str
-    fragments: list
-    relaxations: int
-    newton_steps: int
-    broken_p: np.ndarray  # table indices of the broken springs, in break order
-
-    @property
-    def breaks(self) -> int:
-        return int(self.broken_p.size)
-
-    @property
-    def peak(self) -> tuple[float, float]:
-        """(peak load, its control value)."""
-        if self.load.size == 0:
-            return 0.0, 0.0
-        i = int(np.argmax(self.load))
-        return float(self.load[i]), float(self.control[i])
-
-    def work(self, displacement_n=None) -> float:
-        """The work of the grip, the integral of load d u along the curve (trapezoids), eV."""
-        u = self.control if displacement_n is None else displacement_n
-        return float(np.sum(0.5 * (self.load[1:] + self.load[:-1]) * np.diff(u)))
-
-    def avalanche_sizes(self) -> np.ndarray:
-        """Breaks per avalanche (avalanches with at least one break)."""
-        ids = np.array([r["avalanche"] for r in self.rows if r["kind"] == "break"], dtype=np.int64)
-        return np.bincount(ids)[np.unique(ids)] if ids.size else ids
 
 
 class FractureRun:
@@ -144,8 +74,8 @@ class FractureRun:
                  drop_fraction=0.1, first_strain=1e-3, fmax=None, history=None, on_state=None,
                  ratio_tolerance=1e-6, max_newton_steps=200):
         strengths.check_table(springs)
-        self.protocol = _choice("protocol", protocol, PROTOCOLS)
-        self.scaling = _choice("scaling", scaling, SCALINGS)
+        self.protocol = choice("protocol", protocol, PROTOCOLS)
+        self.scaling = choice("scaling", scaling, SCALINGS)
         if not (0.0 <= float(drop_fraction) < 1.0):
             raise FractureError(f"drop_fraction={drop_fraction!r} must lie in [0, 1)")
         if max_breaks is not None and int(max_breaks) < 1:
@@ -165,7 +95,8 @@ class FractureRun:
         self.out_n = np.zeros(len(atoms), bool)
         self.u = self.last_u = 0.0
         self.load = 0.0
-        self.rows, self.curve, self.fragment_sizes, self.broken = [], [], [], []
+        self.rows, self.fragment_sizes, self.broken = [], [], []
+        self.curve = [(0.0, 0.0)]  # the rest state: the load curve (and the work) start at the origin
         self.avalanche = -1
         self.relaxations = self.newton_steps = 0
         self._constrain()

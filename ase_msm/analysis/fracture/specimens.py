@@ -7,7 +7,7 @@ from ase import Atoms
 from ase.constraints import FixedLine
 
 from ...model.springs import SpringTable
-from .driver import Loading
+from .loading import Loading
 
 
 def chain(n_springs, spacing=1.0, stiffness=1.0, control="displacement"):
