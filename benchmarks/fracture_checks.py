@@ -117,15 +117,24 @@ def figure2(args):
 
 def size(args):
     rows = []
-    print("| box | seed | springs | breaks | peak stress (eV/Å^3) | largest avalanche | CPU s |")
-    print("|---|---|---|---|---|---|---|")
+    print("| box | seed | springs | breaks | status | peak stress (eV/Å^3) | largest avalanche | CPU s |")
+    print("|---|---|---|---|---|---|---|---|")
     for scale in args.scales:
         box = (2.0 * scale, scale, 0.5 * scale)
         for seed in range(args.seeds):
             r = _bar("random", box, seed, 0.25, 0.0, width=1.0)
             rows.append(dict(r, scale=scale))
-            print(f"| {box} | {seed} | {r['springs']} | {r['breaks']} | {r['stress']:.4f} | "
+            print(f"| {box} | {seed} | {r['springs']} | {r['breaks']} | {r['status']} | {r['stress']:.4f} | "
                   f"{max(r['avalanches'])} | {r['cpu']:.0f} |", flush=True)
+    print("\n| box | seeds | peak stress mean +- std (eV/Å^3) | avalanches | avalanche-size exponent (1..largest/2) |")
+    print("|---|---|---|---|---|")
+    for scale in args.scales:
+        mine = [r for r in rows if r["scale"] == scale]
+        stress = np.array([r["stress"] for r in mine])
+        sizes = np.concatenate([np.asarray(r["avalanches"][:-1], np.int64) for r in mine])  # the last: failure
+        fit = burst_exponent(sizes, 1, max(2, sizes.max() // 2)) if sizes.size > 20 else (float("nan"),) * 2
+        print(f"| {(2 * scale, scale, scale / 2)} | {len(mine)} | {stress.mean():.4f} +- {stress.std():.4f} | "
+              f"{sizes.size} | {fit[0]:.2f} +- {fit[1]:.2f} |")
     return rows
 
 
