@@ -2,8 +2,8 @@
 
   bundle   the equal-load-sharing fibre bundle built as a network (parallel springs between
            rigid plates, force control): the burst-size law D(Delta) ~ Delta^-5/2
-  size     notched-free random bars of three sizes, several seeds: peak stress and the
-           avalanche-size distribution of the random spring model
+  size     edge-notched random bars (mode I, a quarter of the width deep, strengths 1 % +- 50 %)
+           of three sizes, several seeds: peak stress and the avalanche-size distribution
   figure2  the inclined-notch test on the cubic lattice and the random network (anisotropy,
            kink angle against the MTS prediction), several seeds and two nu
 
@@ -147,7 +147,7 @@ def main():
     parser.add_argument("--nu", type=float, nargs="+", default=[0.25, -0.5])
     parser.add_argument("--angle", type=float, default=30.0, help="notch angle from the mode I orientation (deg)")
     parser.add_argument("--size", type=float, nargs=3, default=[8.0, 4.0, 2.0])
-    parser.add_argument("--scales", type=float, nargs="+", default=[3.0, 4.0, 6.0])
+    parser.add_argument("--scales", type=float, nargs="+", default=[4.0, 5.0, 6.0])
     parser.add_argument("--json", help="also write the numbers to this file (not over an existing one)")
     args = parser.parse_args()
     if args.json and os.path.exists(args.json):
