@@ -24,6 +24,7 @@ from ..model.network import Network, cubic_lattice_network, random_network
 from ..static.newton import MSMNewton, curvature_scale
 from ..tuning.registry import VARIANTS
 from . import writers
+from .fracture_effect import fracture_test
 from .outputs import OUTPUTS, loaded
 from .spec import SceneError, material_of
 
@@ -234,6 +235,7 @@ EFFECTS = {e.name: e for e in (
            0.5),
     Effect("spring_vtk", lambda ctx: writers.spring_vtk(ctx.atoms, ctx.scaled_positions, ctx.paths["spring_vtk"],
                                                         ctx.overwrite), 0.5),
+    Effect("fracture", fracture_test, 300.0),  # the 54k-spring notched bar to separation: docs/fracture.md
     Effect("trajectory", lambda ctx: writers.write_trajectory(
         ctx.paths["trajectory"], ctx.scaled_frame, springview.result_frame(ctx.atoms), overwrite=ctx.overwrite), 0.03),
 )}
