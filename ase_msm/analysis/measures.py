@@ -7,6 +7,7 @@
     plain_modulus              E as F_x / A over the imposed strain (no lateral correction)
     plane_forces               the normal force through each mid-plane
     lateral_poisson            nu from the lateral strain in the middle of a compressed block
+    displacement_gradient      the least-squares affine displacement gradient of some nodes
     bulk_stress                the virial stress of the bulk springs over the bulk volume
 """
 import numpy as np
@@ -98,17 +99,26 @@ def lateral_poisson(reference_n3, positions_n3, box, middle=1.0 / 3.0):
     clamps, so close to uniaxial stress); eps_ii = G_ii.  Returns (nu, eps_xx, eps_lateral).
     """
     X = np.asarray(reference_n3, dtype=np.float64)
-    u = np.asarray(positions_n3, dtype=np.float64) - X
     centre = 0.5 * float(box[0])
     mid = np.abs(X[:, 0] - centre) <= 0.5 * middle * float(box[0])
     if np.count_nonzero(mid) < 4:
         raise ValueError(f"middle={middle!r} leaves {np.count_nonzero(mid)} nodes; need at least 4 to fit a strain")
-    design = np.hstack([X[mid] - X[mid].mean(axis=0), np.ones((np.count_nonzero(mid), 1))])
-    G = np.linalg.lstsq(design, u[mid], rcond=None)[0][:3].T  # u_i = G_ij X_j + c_i
+    G = displacement_gradient(X, positions_n3, mid)
     eps_xx, eps_lateral = G[0, 0], 0.5 * (G[1, 1] + G[2, 2])
     if eps_xx == 0:
         raise ValueError("the block has no axial strain in its middle; nu is undefined")
     return float(-eps_lateral / eps_xx), float(eps_xx), float(eps_lateral)
+
+
+def displacement_gradient(reference_n3, positions_n3, select_n):
+    """G (3, 3) of the least-squares affine fit u = G X + c over the nodes ``select_n``
+    (u = positions - reference); ValueError if fewer than 4 nodes are selected."""
+    X = np.asarray(reference_n3, dtype=np.float64)[select_n]
+    if len(X) < 4:
+        raise ValueError(f"{len(X)} nodes selected; need at least 4 to fit a strain")
+    u = np.asarray(positions_n3, dtype=np.float64)[select_n] - X
+    design = np.hstack([X - X.mean(axis=0), np.ones((len(X), 1))])
+    return np.linalg.lstsq(design, u, rcond=None)[0][:3].T  # u_i = G_ij X_j + c_i
 
 
 def bulk_stress(atoms, network, strain=0.0):

@@ -105,6 +105,16 @@ class Network:
         mid = self.springs.midpoints(self.positions, self.cell)
         return np.all((mid >= lo) & (mid <= hi), axis=1)
 
+    def subset(self, keep_n) -> "Network":
+        """The body of the nodes ``keep_n`` (a bool mask) and the springs between them, in the
+        same box (a cylinder or a notched bar carved from a block; free networks only).  The
+        inner mask is the old one restricted to the kept nodes."""
+        keep_n = np.asarray(keep_n, bool)
+        if self.periodic or keep_n.shape != (len(self),):
+            raise ValueError(f"subset needs a free network and a bool mask of shape ({len(self)},), "
+                             f"got periodic={self.periodic}, shape {keep_n.shape}")
+        return Network(self.positions[keep_n], self.springs.subset(keep_n), self.box, self.cutoff, self.inner[keep_n])
+
     def with_stiffness(self, material, rule: str = "k", density: str = "bulk") -> SpringTable:
         """A spring table with Eq. 15 stiffness for ``material``.
 

@@ -156,6 +156,17 @@ class SpringTable:
             n_nodes=self.n_nodes, shifts=self.shift_p3, periodic=self.periodic,
         )
 
+    def subset(self, keep_n) -> "SpringTable":
+        """The springs between the nodes ``keep_n`` (bool mask), renumbered (free tables only)."""
+        keep_n = np.asarray(keep_n, bool)
+        if self.periodic or keep_n.shape != (self.n_nodes,):
+            raise ValueError(f"subset needs a free table and a bool mask of shape ({self.n_nodes},), "
+                             f"got periodic={self.periodic}, shape {keep_n.shape}")
+        index_n = np.cumsum(keep_n) - 1
+        both = keep_n[self.pairs_p2[:, 0]] & keep_n[self.pairs_p2[:, 1]]
+        return SpringTable(index_n[self.pairs_p2[both]], self.stiffness_p[both], self.rest_length_p[both],
+                           n_nodes=int(keep_n.sum()))
+
     def with_stiffness(self, material, rule: str = "k", volume: float | None = None, select_p=None) -> "SpringTable":
         """Stiffness from Eq. 15, (5/3) C = (1/(9V)) sum_p k_p L_p^2.
 

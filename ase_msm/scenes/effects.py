@@ -18,6 +18,7 @@ from ..analysis import measures
 from ..analysis.elastic import elastic_tensor, moduli
 from ..analysis.hardy import HardyProbes, node_probes
 from ..analysis.loads import expand, uniaxial_atoms
+from ..analysis.uniaxial import middle_response
 from ..io import springview
 from ..kernel.calculator import MSMCalculator
 from ..model.network import Network, cubic_lattice_network, random_network
@@ -131,7 +132,9 @@ def _line_probes(ctx):
 def _load(ctx):
     load = ctx.scene.load
     if load.kind == "uniaxial":
-        return uniaxial_atoms(ctx.network, ctx.springs, ctx.material, load.strain, load.borders)
+        atoms = uniaxial_atoms(ctx.network, ctx.springs, ctx.material, load.strain, load.borders)
+        atoms.calc = ctx.calculator()  # a calibrating variant's D
+        return atoms
     atoms = ctx.network.atoms
     atoms.calc = ctx.calculator()
     expand(atoms, load.strain)
@@ -197,7 +200,8 @@ def _bulk(ctx):
     return measures.bulk_stress(ctx.atoms, ctx.network, ctx.scene.load.strain)
 
 
-TUNING_SECONDS = {"kL-tune": 0.1, "ikL-tune": 0.8, "elastic-tune": 6.0}  # elastic-tune: ~8 tensors of a 10^3 cell
+TUNING_SECONDS = {"kL-tune": 0.1, "ikL-tune": 0.8, "elastic-tune": 6.0,  # elastic-tune: ~8 tensors of a 10^3 cell
+                  "surface-tune": 20.0}  # elastic-tune of a 6^3 cell and 3-4 slabs; 0 when cached
 
 EFFECTS = {e.name: e for e in (
     Effect("network", lambda ctx: build_network(ctx.scene.network), 0.2, count="network", then=_network_built),
@@ -223,6 +227,7 @@ EFFECTS = {e.name: e for e in (
         ctx.values["bonds nodes"], ctx.atoms, ctx.scaled_positions, ctx.scene.hardy.component,
         ctx.paths.get("hardy_nodes"), ctx.overwrite), 0.04),
     Effect("young", _young, 0.003),
+    Effect("uniaxial", lambda ctx: middle_response(ctx.atoms, ctx.network.positions, ctx.network.box), 0.003),
     Effect("poisson", lambda ctx: measures.lateral_poisson(ctx.network.positions, ctx.atoms.positions,
                                                            ctx.network.box), 0.002),
     Effect("spring_forces", lambda ctx: writers.spring_forces(ctx.atoms, ctx.scene.files.slab,

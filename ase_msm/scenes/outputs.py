@@ -81,6 +81,12 @@ def _poisson(ctx):
     return dict(nu=nu, nu_set=nu_set, error=nu - nu_set, eps_axial=eps_xx, eps_lateral=eps_lat)
 
 
+def _uniaxial(ctx):
+    r, material = ctx.values["uniaxial"], ctx.material
+    return dict(r, E_theory=material.E, E_ratio=r["E"] / material.E, nu_set=ctx.scene.material.nu,
+                nu_error=r["nu"] - ctx.scene.material.nu)
+
+
 OUTPUTS = {o.name: o for o in (
     Output("bulk_stress", "virial stress of the bulk region, scaled and relaxed, against theory",
            ("bulk_stress scaled", "bulk_stress"), _bulk_stress),
@@ -98,6 +104,8 @@ OUTPUTS = {o.name: o for o in (
     Output("young", "E of the block by Eq. 24 and by F/A", ("young",), lambda ctx: ctx.values["young"],
            load="uniaxial"),
     Output("poisson", "nu from the lateral strain of the block", ("poisson",), _poisson, load="uniaxial"),
+    Output("uniaxial", "E and nu read in the middle third: axial stress over the window's strain "
+           "(uniaxial with load.borders = 'sliding')", ("uniaxial",), _uniaxial, load="uniaxial"),
     Output("spring_forces", "Figure 3: total, direct, dispersive force per spring (PNG of a slab, extxyz)",
            ("spring_forces",), lambda ctx: ctx.values["spring_forces"], files=("_springs.png", "_springs.xyz")),
     Output("trajectory", "the scaled and relaxed frames as an ASE trajectory", ("trajectory",),

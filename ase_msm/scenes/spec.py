@@ -5,6 +5,7 @@ import json
 import sys
 from dataclasses import dataclass, field
 
+from ..analysis.loads import BORDERS
 from ..base.checks import FMAX_FLOOR
 from ..model.material import Material
 from ..tuning.registry import OPTIONS as TUNING_OPTIONS
@@ -106,7 +107,7 @@ SECTIONS = {"network": NetworkSpec, "material": MaterialSpec, "stiffness": Stiff
             "solver": SolverSpec, "hardy": HardySpec, "files": FilesSpec}
 CHOICES = {"network.kind": ("random", "lattice", "file"), "stiffness.variant": VARIANTS,
            "stiffness.density": ("bulk", "body"), "load.kind": ("expand", "uniaxial"),
-           "load.borders": ("frozen", "fixed_x"), "solver.name": ("newton", "fire", "lbfgs"),
+           "load.borders": BORDERS, "solver.name": ("newton", "fire", "lbfgs"),
            "hardy.axis": (0, 1, 2), "hardy.component": (0, 1, 2, 3, 4, 5)}
 POSITIVE = ("network.min_dist", "network.cutoff", "network.max_rejections", "network.spacing", "material.K",
             "solver.fmax", "solver.max_steps", "hardy.radius", "hardy.points", "files.slab")

@@ -10,6 +10,7 @@ the calculator must use.  A new variant is one entry in ``VARIANTS``.
     kL-tune       force balance under a pre-strain         (Section 5.2)
     ikL-tune      also the Hardy stress at the nodes       (Section 5.3)
     elastic-tune  relaxed K and nu of a periodic network   (``calibrate``)
+    surface-tune  elastic-tune's bulk, the surface layer graded on a slab (``surface``)
 """
 import time
 from dataclasses import dataclass
@@ -18,6 +19,7 @@ from typing import Callable
 from ..analysis.measures import kl_score
 from .calibrate import elastic_tune
 from .methods import TuningReport, ikl_tune, kl_const, kl_tune
+from .surface import surface_tune
 
 _DESCENT_OPTIONS = ("eps", "clamp", "target", "min_change", "max_iter", "keep_modulus", "method")
 
@@ -62,6 +64,7 @@ VARIANTS = {v.name: v for v in (
     Variant("kL-tune", "kL", kl_tune, _DESCENT_OPTIONS),
     Variant("ikL-tune", "kL", ikl_tune, _DESCENT_OPTIONS + ("update", "force_weight", "radius", "step")),
     Variant("elastic-tune", "kL", elastic_tune, ("xtol",), periodic=True, calibrates_D=True),
+    Variant("surface-tune", "kL", surface_tune, ("calibration_seed", "cell_side", "min_dist"), calibrates_D=True),
 )}
 PAPER_VARIANTS = ("k const", "kL const", "kL-tune", "ikL-tune")  # Figures 11-14
 OPTIONS = tuple(dict.fromkeys(o for v in VARIANTS.values() for o in v.options))  # every variant's options
