@@ -64,7 +64,8 @@ VARIANTS = {v.name: v for v in (
     Variant("kL-tune", "kL", kl_tune, _DESCENT_OPTIONS),
     Variant("ikL-tune", "kL", ikl_tune, _DESCENT_OPTIONS + ("update", "force_weight", "radius", "step")),
     Variant("elastic-tune", "kL", elastic_tune, ("xtol",), periodic=True, calibrates_D=True),
-    Variant("surface-tune", "kL", surface_tune, ("calibration_seed", "cell_side", "min_dist"), calibrates_D=True),
+    Variant("surface-tune", "kL", surface_tune, ("calibration_seed", "cell_side", "min_dist", "slab"),
+            calibrates_D=True),
 )}
 PAPER_VARIANTS = ("k const", "kL const", "kL-tune", "ikL-tune")  # Figures 11-14
 OPTIONS = tuple(dict.fromkeys(o for v in VARIANTS.values() for o in v.options))  # every variant's options

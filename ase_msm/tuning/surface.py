@@ -4,7 +4,7 @@ elastic-tune makes a periodic cell's relaxed K and nu the material's with two gl
 (the kernel's D and a common k scale).  Applied to a free body, the bulk is right and the
 surface layer is not: its nodes miss the springs beyond the face, and the dispersive pass
 hands each node's sum back to the springs it has, so the layer's response differs from the
-bulk's (mostly softer: 2 % of the Section 6 block's E at nu = -0.9, docs/delivers.md).
+bulk's (2.3 % of the Section 6 block's E missing at nu = -0.9, docs/delivers.md).
 surface-tune keeps elastic-tune's D and scale for the bulk and grades k in the surface layer:
 
     k_p = scale * k_p,start * (1 + a * w_p),     w_p = (w_a + w_b) / 2,
@@ -17,6 +17,12 @@ the body's shape (a cylinder's or a notch's surface is found the same way).  The
 method: the slab's E, read in its middle under sliding x-holds (``analysis.uniaxial``), is
 made the material's.  So the bulk's calibration is elastic-tune's, unchanged, and the slab
 fixes only the one number the surface needs.
+
+Measured (docs/delivers.md): the calibration does not transfer.  An RSA face is a dense, stiff
+skin (twice the bulk's node density in its first 0.125 Å) over a soft sublayer, a cut face has
+neither, and a thin slab is dominated by its skins, so one amplitude calibrated there softens the
+Section 6 block by 2.4-4.4 % for nu >= -0.5 (elastic-tune alone: within 1.8 %).  The variant is kept as
+the measured baseline for a depth-graded successor, not as a recommendation.
 
 Calibrations depend on the network's statistics (min_dist, cutoff), the material's nu and
 the calibration seed, not on the body: they are cached per process (``CACHE``), so a sweep
@@ -150,7 +156,8 @@ def surface_tune(network, springs, material, *, calibration_seed: int = 0, cell_
     if min_dist is None:
         min_dist = np.floor(float(springs.rest_length_p.min()) * 100 + 1e-9) / 100
     (D, scale, a, degree_bulk, before, after, history), cached = calibrate(material, float(min_dist), network.cutoff,
-                                                                           calibration_seed, cell_side, slab)
+                                                                           calibration_seed, cell_side,
+                                                                           tuple(float(v) for v in slab))
     w_p = spring_deficit(springs, degree_bulk)
     report = SurfaceReport(D=float(D), scale=float(scale), a=float(a), slab_before=float(before),
                            slab_after=float(after), graded=int(np.count_nonzero(w_p)), history=list(history),

@@ -68,3 +68,17 @@ def test_elastic_tune_scene_carries_its_calibrated_D_into_the_calculator(nu):
     assert elastic["K_ratio"] == pytest.approx(1.0, rel=1e-6) and elastic["nu"] == pytest.approx(nu, abs=1e-5)
     untuned = run_scene(scene_from_dict(dict(scene.to_dict(), stiffness=dict(variant="kL const"))))
     assert abs(untuned["metrics"]["elastic"]["K_ratio"] - 1) > 0.01
+
+
+def test_surface_tune_scene_reads_the_sliding_block_with_its_calibrated_D():
+    """A free bar under sliding holds with surface-tune (a small calibration through the scene's
+    options): the calculator gets the calibrated D, and the 'uniaxial' output reads E and nu."""
+    scene = scene_from_dict(dict(name="bar", outputs=["uniaxial", "young"], network=dict(box=[12.0, 4.0, 4.0], seed=2),
+                                 material=dict(K=100.0, nu=-0.5), load=dict(kind="uniaxial", borders="sliding"),
+                                 stiffness=dict(variant="surface-tune", options=dict(cell_side=4.0,
+                                                                                    slab=[9.0, 5.0, 2.5]))))
+    report = run_scene(scene)
+    assert report["state"]["D"] == report["tuning"]["D"] != pytest.approx(report["state"]["material"].D, abs=1e-3)
+    uniaxial = report["metrics"]["uniaxial"]
+    assert uniaxial["E_ratio"] == pytest.approx(1.0, abs=0.1) and uniaxial["nu"] == pytest.approx(-0.5, abs=0.03)
+    assert set(report["metrics"]) == {"uniaxial", "young"}
