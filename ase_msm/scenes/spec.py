@@ -6,6 +6,7 @@ import sys
 from dataclasses import dataclass, field
 
 from ..analysis.fracture.driver import CONTROLS, PROTOCOLS, SCALINGS
+from ..analysis.loads import BORDERS
 from ..base.checks import FMAX_FLOOR
 from ..model.material import Material
 from ..model.strengths import CRITERIA, DISTRIBUTIONS
@@ -180,7 +181,7 @@ SECTIONS = {"network": NetworkSpec, "material": MaterialSpec, "stiffness": Stiff
             "fracture": FractureSpec}
 CHOICES = {"network.kind": ("random", "lattice", "file"), "stiffness.variant": VARIANTS,
            "stiffness.density": ("bulk", "body"), "load.kind": ("expand", "uniaxial"),
-           "load.borders": ("frozen", "fixed_x"), "solver.name": ("newton", "fire", "lbfgs"),
+           "load.borders": BORDERS, "solver.name": ("newton", "fire", "lbfgs"),
            "hardy.axis": (0, 1, 2), "hardy.component": (0, 1, 2, 3, 4, 5),
            "fracture.criterion": CRITERIA, "fracture.distribution": DISTRIBUTIONS, "fracture.protocol": PROTOCOLS,
            "fracture.control": CONTROLS, "fracture.scaling": SCALINGS, "fracture.pull": ("tension", "compression")}
