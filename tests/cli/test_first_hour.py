@@ -85,9 +85,10 @@ def test_peak_memory_estimate_is_within_2x_of_the_measured_peak(tmp_path, sets):
     code = ("import json, sys; from ase_msm.scenes.spec import load_scene; from ase_msm.scenes.run import run_scene; "
             "from ase_msm.scenes.plan import peak_memory; from ase_msm.base.memory import peak_rss; "
             "raw, s = load_scene(sys.argv[1], sys.argv[2:]); "
-            "e = peak_memory(s); run_scene(s); print(json.dumps([e, peak_rss()]))")
-    out = subprocess.run([sys.executable, "-c", code, CUBE, "network.box=[8, 8, 8]", *sets], capture_output=True,
-                         text=True, cwd=tmp_path, check=True)
+            "e = peak_memory(s); run_scene(s, overwrite=True); print(json.dumps([e, peak_rss()]))")
+    for _ in range(2):  # the first run may compile kernels on a cold numba cache (LLVM's memory is not the run's)
+        out = subprocess.run([sys.executable, "-c", code, CUBE, "network.box=[8, 8, 8]", *sets], capture_output=True,
+                             text=True, cwd=tmp_path, check=True)
     estimate, peak = json.loads(out.stdout.strip().splitlines()[-1])
     assert 0.5 < estimate / peak < 2.0
 
