@@ -15,6 +15,7 @@ import sys
 from ..base.threads import one_blas_thread
 from ..base.versions import package_version
 from . import paper_commands as paper
+from .execution import add_executor_options
 from .args import (
     add_common_options,
     check_outputs,
@@ -87,10 +88,12 @@ def build_parser() -> argparse.ArgumentParser:
     cube.add_argument("--nu", type=poisson_ratio, default=0.25, help="Poisson ratio, in (-1, 0.5)")
     cube.add_argument("--strain", type=strain, default=0.01, help="uniform expansion (negative: compression)")
     cube.add_argument("--fmax", type=force_tolerance, default=1e-8, help="MSMNewton force tolerance, eV/Å")
+    add_executor_options(cube)
     var = _subcommand(sub, "variants", "Figures 11-13: k const, kL const, kL-tune, ikL-tune on the cube",
                       paper.variants_table, ("plot",))
     var.add_argument("--seeds", nargs="+", type=seed, default=[1], help="random seeds of the networks")
     var.add_argument("--plot", default="variants.png", help="bar plot (needs matplotlib); '' for none")
+    add_executor_options(var)
     young = _subcommand(sub, "young", "Section 6: E of a compressed block (Eq. 24); --sweep for Figure 14",
                         paper.young_table, ("plot",))
     young.add_argument("--sweep", action="store_true", help="E / E_theory against connectivity <S>")
@@ -98,6 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
     young.add_argument("--strain", type=strain, default=-0.01, help="strain along x (negative: compression)")
     young.add_argument("--seed", type=seed, default=1, help="random seed of the network")
     young.add_argument("--plot", default="young_sweep.png", help="with --sweep: plot file ('' for none)")
+    add_executor_options(young)
     add_scene_commands(sub, _subcommand)  # run SCENE.toml, pareto
     summary = "the 6 x 6 elastic tensor of a periodic network, affine and relaxed, with K, G, E, nu"
     elastic = sub.add_parser("elastic", help=summary, description=summary,

@@ -5,10 +5,12 @@ import sys
 
 import numpy as np
 
+from ..scenes.executor import group_points, points_of
 from ..scenes.paper import BLOCK, CUTOFFS, block, cube, demo_scene, metric, swept
 from ..scenes.run import run_scene
-from ..scenes.sweep import run_sweep
+from ..scenes.sweep import run_sweep, sweep_grid
 from ..tuning.registry import PAPER_VARIANTS as VARIANTS
+from .execution import Stream, finished, open_executor
 from .plots import VARIANT_METRICS, plot_sweep, plot_variants
 
 CUBE_COLUMNS = [(("kl_score", "S_kL"), "S_kL"), (("hardy_line", "mean_scaled"), "<s22>s"),
@@ -17,11 +19,34 @@ CUBE_COLUMNS = [(("kl_score", "S_kL"), "S_kL"), (("hardy_line", "mean_scaled"), 
                 (("hardy_line", "Delta_r"), "Dr_s22")]
 
 
-def _db_row(args, report, variant, seed):
+def _db_row(args, report, variant, seed, key=None):
     if getattr(args, "db", None):
         from .scene_commands import write_state
 
-        write_state(args.db, dict(report, variant=variant, seed=seed))
+        write_state(args.db, dict(report, variant=variant, seed=seed), key)
+
+
+def _run_points(args, items):
+    """[(values, scene)] through the executor ``args`` ask for, grouped by network; a database
+    row per point as it arrives (``values``: its variant and seed); ({index: (values, report)}
+    of the points run, exit code)."""
+    points = points_of(items)
+    done = finished(args)
+    todo = [p for p in points if p.key not in done]
+    reports = {}
+
+    def write(point, report):
+        _db_row(args, report, point.values["variant"], point.values["seed"], point.key)
+
+    stream = Stream(args, len(todo), write)
+
+    def arrived(point, report):
+        reports[point.index] = (point.values, report)
+        stream(point, report)
+
+    with open_executor(args) as executor:
+        executor.run(group_points(todo), arrived)
+    return reports, stream.exit_code(len(points) - len(todo))
 
 
 def demo(args):
@@ -48,23 +73,29 @@ def cube_table(args):
     """``ase-msm cube``: Section 4's Hardy profiles per rule and seed, with means and spreads."""
     print(f"cube scene (Section 4): K={args.K}, nu={args.nu}, strain {args.strain}, seeds {args.seeds}")
     print(f"{'rule':>4} {'seed':>4} " + " ".join(f"{label:>8}" for _, label in CUBE_COLUMNS) + f" {'t_relax':>7}")
+    items = [(dict(rule=rule, variant=f"{rule} const", seed=seed),
+              cube(seed, f"{rule} const", args.K, args.nu, args.strain, args.fmax,
+                   outputs=("kl_score", "hardy_line", "strain_line"))) for rule in args.rules for seed in args.seeds]
+    reports, code = _run_points(args, items)
+    ordered = [reports[i] for i in sorted(reports)]
     for rule in args.rules:
         rows = []
-        for seed in args.seeds:
-            scene = cube(seed, f"{rule} const", args.K, args.nu, args.strain, args.fmax,
-                         outputs=("kl_score", "hardy_line", "strain_line"))
-            report = run_scene(scene)
-            _db_row(args, report, f"{rule} const", seed)
+        for values, report in ordered:
+            if values["rule"] != rule or "failed" in report:
+                continue
             rows.append([metric(report, path) for path, _ in CUBE_COLUMNS])
-            print(f"{rule:>4} {seed:4d} " + " ".join(f"{v:8.4f}" for v in rows[-1])
+            print(f"{rule:>4} {values['seed']:4d} " + " ".join(f"{v:8.4f}" for v in rows[-1])
                   + f" {report['times']['relax']:7.2f}")
         if len(rows) > 1:
             rows = np.array(rows)
             print(f"{rule:>4} mean " + " ".join(f"{v:8.4f}" for v in rows.mean(0)))
             print(f"{rule:>4}  std " + " ".join(f"{v:8.4f}" for v in rows.std(0, ddof=1)))
+    report = next((r for _, r in ordered if "failed" not in r), None)
+    if report is None:
+        return code
     theory = metric(report, ("hardy_line", "theory"))
     print(f"theory: s22 = {theory:.4f} (3 K eps / (1 + eps)^2), e22 = {args.strain}")
-    return 0
+    return code
 
 
 def _tuning_time(report):
@@ -76,14 +107,17 @@ def variants_table(args):
     print("Figures 11-13: the cube scene for the four variants (K=100, nu=0.25, 1 % expansion)")
     print(f"{'variant':>9} {'seed':>4} {'S_kL':>8} " + " ".join(f"{m[1][:13]:>13}" for m in VARIANT_METRICS)
           + f" {'t_tune s':>8} {'t_relax s':>9}")
+    items = [(dict(seed=seed, variant=point.values["stiffness.variant"]), point.scene) for seed in args.seeds
+             for point in sweep_grid(*swept(cube(seed, outputs=("kl_score", "hardy_line", "strain_line")),
+                                            {"stiffness.variant": list(VARIANTS)}))]
+    reports, code = _run_points(args, items)
     by_seed = []
     for seed in args.seeds:
-        raw, scene = swept(cube(seed, outputs=("kl_score", "hardy_line", "strain_line")),
-                            {"stiffness.variant": list(VARIANTS)})
-        reports = {point["stiffness.variant"]: r for point, r in run_sweep(raw, scene)}
-        by_seed.append(reports)
-        for name, r in reports.items():
-            _db_row(args, r, name, seed)
+        runs = {v["variant"]: r for v, r in (reports[i] for i in sorted(reports)) if v["seed"] == seed}
+        if any("failed" in r for r in runs.values()) or len(runs) < len(VARIANTS):
+            continue  # a failed (named on stderr) or resumed point: this seed gets no row
+        by_seed.append(runs)
+        for name, r in runs.items():
             print(f"{name:>9} {seed:4d} {metric(r, ('kl_score', 'S_kL')):8.5f} "
                   + " ".join(f"{metric(r, m[0]):13.5f}" for m in VARIANT_METRICS)
                   + f" {_tuning_time(r):8.3f} {r['times']['relax']:9.2f}")
@@ -92,10 +126,10 @@ def variants_table(args):
             values = np.array([[metric(r[name], m[0]) for m in VARIANT_METRICS] for r in by_seed])
             print(f"{name:>9} mean {'':8} " + " ".join(f"{v:13.5f}" for v in values.mean(0)))
     print("paper: kL const Dt_eps 0.0023, Dr_sigma 0.4, Dt_sigma 0.17; ikL-tune Delta sigma 0.067")
-    if args.plot:
+    if args.plot and by_seed:
         plot_variants(by_seed, args.plot, args.overwrite)
         print(f"wrote {args.plot}")
-    return 0
+    return code
 
 
 def young_table(args):
@@ -108,17 +142,27 @@ def young_table(args):
     if args.sweep:
         sweep = {"network.cutoff": list(CUTOFFS), **sweep}
     raw, scene = swept(block(args.seed, nu=args.nu, strain=args.strain, outputs=("young",)), sweep)
-    results = run_sweep(raw, scene)
+    done = finished(args)
+    points = sweep_grid(raw, scene)
+
+    def write(point, report):
+        _db_row(args, report, point.values["stiffness.variant"], args.seed, point.key)
+
+    stream = Stream(args, sum(p.key not in done for p in points), write)
+    with open_executor(args) as executor:
+        results = run_sweep(raw, scene, executor=executor, on_done=stream, skip=done)
+    code = stream.exit_code(sum(p.key in done for p in points))
     if not args.sweep:
         net = results[0][1]["network"]
         print(f"Network({net['nodes']} nodes, {net['springs']} springs, {net['S']:.2f} springs per inner node)")
         print(f"{'variant':>9} {'E Eq.24':>8} {'E/E_th':>7} {'F/A E/E_th':>10} {'t s':>6}")
         for point, r in results:
-            _db_row(args, r, point["stiffness.variant"], args.seed)
+            if "failed" in r:
+                continue
             y = r["metrics"]["young"]
             print(f"{point['stiffness.variant']:>9} {y['E']:8.2f} {y['E_ratio']:7.4f} {y['E_plain_ratio']:10.4f} "
                   f"{_tuning_time(r) + r['times']['relax']:6.2f}")
-        return 0
+        return code
     rows = []
     print(f"{'cutoff':>6} {'<S>':>6} {'variant':>9} {'E/E_th':>7} {'F/A':>7} {'t s':>6}")
     for point, r in results:
@@ -126,13 +170,12 @@ def young_table(args):
         if "failed" in r:
             print(f"{cutoff:6.3f} {'':>6} {name:>9}  failed: {r['failed'][:90]}")
             continue
-        _db_row(args, r, name, args.seed)
         y, S = r["metrics"]["young"], r["network"]["S"]
         rows.append(dict(S=S, variant=name, ratio=y["E_ratio"]))
         print(f"{cutoff:6.3f} {S:6.2f} {name:>9} {y['E_ratio']:7.4f} {y['E_plain_ratio']:7.4f} "
               f"{_tuning_time(r) + r['times']['relax']:6.2f}" + ("" if r["relaxation"]["converged"] else
                                                                  "  not converged"))
-    if args.plot:
+    if args.plot and rows:
         plot_sweep(rows, args.plot, args.overwrite)
         print(f"wrote {args.plot}")
-    return 0
+    return code

@@ -10,6 +10,7 @@ import sys
 
 from ..scenes.plan import describe, sweep_seconds
 from .args import seed
+from .execution import Stream, add_executor_options, finished, open_executor
 from .tables import scene_report
 
 
@@ -24,6 +25,7 @@ def add_commands(sub, subcommand):
     run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="override a field by its dotted TOML path, e.g. material.nu=0.4 (repeatable)")
     run.add_argument("--plan", action="store_true", help="print what would be computed and its cost; run nothing")
+    add_executor_options(run)
     pareto = subcommand(sub, "pareto", "what accuracy costs in time: the grid of knobs, Pareto fronts marked",
                         pareto_command, ("csv", "plot", "samples"))
     pareto.add_argument("--quick", action="store_true", help="a small grid (about a minute)")
@@ -32,18 +34,20 @@ def add_commands(sub, subcommand):
     pareto.add_argument("--plot", metavar="FILE", help="plot each measure against time, fronts drawn (PNG)")
     pareto.add_argument("--samples", metavar="FILE", help="write one JSON line per scene run as it finishes")
     pareto.add_argument("--from-samples", metavar="FILE", help="build the table from a samples file; run nothing")
+    add_executor_options(pareto)
 
 
-def write_state(db, report):
-    """One ase.db row (``ase_msm.io.results``) for a scene report's final state."""
+def write_state(db, report, scene_key=None, extra=None):
+    """One ase.db row (``ase_msm.io.results``) for a scene report's final state; ``scene_key``
+    (``ase_msm.scenes.executor.scene_key``) for ``--resume``, ``extra`` metrics added."""
     from ..io.results import write_row
 
     state, scene = report["state"], report["scene"]
     calibrated = state.get("D") is not None  # elastic-tune: the row's calculator has the calibrated D
     write_row(db, state["network"], state["springs"], state["atoms"], material=None if calibrated else state["material"],
               D=state["D"] if calibrated else None, scene=scene,
-              variant=report.get("variant"), seed=report.get("seed"),
-              metrics=dict(report["metrics"], **report.get("relaxation", {}),
+              variant=report.get("variant"), seed=report.get("seed"), scene_key=scene_key,
+              metrics=dict(report["metrics"], **report.get("relaxation", {}), **(extra or {}),
                            times={k.replace(" ", "_").replace("-", "_"): v for k, v in report["times"].items()}))
 
 
@@ -51,7 +55,6 @@ def run_command(args):
     from ..kernel.calculator import SpringCollapseError
     from ..scenes.run import run_scene
     from ..scenes.spec import SceneError, load_scene, sweep_points
-    from ..scenes.sweep import run_sweep
     from ..static.newton import ConvergenceError
 
     parser = args.command_parser
@@ -76,19 +79,51 @@ def run_command(args):
             return 0
         log = None if args.quiet else sys.stdout
         if scene.sweep:
-            results = run_sweep(raw, scene, args.scene, log, args.overwrite)
-        else:
-            results = [({}, run_scene(scene, log, overwrite=args.overwrite))]
+            return _run_points(args, raw, scene, log)
+        from ..scenes.executor import scene_key
+
+        key = scene_key(scene)
+        if key in finished(args):
+            print(f"ase-msm run: --resume: {scene.name} is already in {args.db}, not run", file=sys.stderr)
+            return 0
+        results = [({}, run_scene(scene, log, overwrite=args.overwrite))]
     except (SceneError, FileExistsError) as error:
         parser.error(str(error))
     except (ConvergenceError, SpringCollapseError) as error:  # the physics failed, not the command line
         print(f"ase-msm run: {args.scene}: {type(error).__name__}: {error}", file=sys.stderr)
         return 1
+    if args.db:
+        write_state(args.db, dict(results[0][1], variant=scene.stiffness.variant, seed=scene.network.seed), key)
+    return _print_results(args, scene, results)
+
+
+def _run_points(args, raw, scene, log):
+    """A sweep: its points through the executor, a row each as it arrives, the reports in grid order."""
+    from ..scenes.spec import SceneError
+    from ..scenes.sweep import run_sweep, sweep_grid
+
+    def write(point, report):
+        write_state(args.db, dict(report, variant=scene_of(raw, point.values, "stiffness.variant"),
+                                  seed=scene_of(raw, point.values, "network.seed")), point.key)
+
+    done = finished(args)
+    points = sweep_grid(raw, scene, args.scene)
+    skipped = sum(p.key in done for p in points)
+    stream = Stream(args, len(points) - skipped, write)
+    try:
+        with open_executor(args) as executor:
+            results = run_sweep(raw, scene, args.scene, log, args.overwrite, executor=executor, on_done=stream,
+                                skip=done)
+    except (SceneError, FileExistsError) as error:
+        args.command_parser.error(str(error))
+    code = _print_results(args, scene, results)
+    return max(code, stream.exit_code(skipped))
+
+
+def _print_results(args, scene, results):
+    """The reports (and --json); 1 if a relaxation did not converge or a point failed."""
     for point, report in results:
         print(scene_report(report, point))
-        if args.db and "state" in report:
-            write_state(args.db, dict(report, variant=scene_of(raw, point, "stiffness.variant"),
-                                      seed=scene_of(raw, point, "network.seed")))
     if args.json:
         from ..base.atomic import write_atomically
 
@@ -123,10 +158,7 @@ def pareto_command(args):
         if not rows:
             parser.error(f"--from-samples {args.from_samples}: no setting has both a cube and a block sample")
     else:
-        on_report = None if not args.db else lambda report: write_state(args.db, report)
-        with open(args.samples, "w") if args.samples else contextlib.nullcontext() as samples:
-            rows = pareto_rows(quick=args.quick, logfile=None if args.quiet else sys.stdout, samples_file=samples,
-                               grid=dict(seeds=tuple(args.seeds)) if args.seeds else None, on_report=on_report)
+        rows, code = _pareto_run(args)
     print(format_table(rows))
     if args.csv:
         write_csv(rows, args.csv, args.overwrite)
@@ -134,4 +166,31 @@ def pareto_command(args):
     if args.plot:
         plot_pareto(rows, args.plot, args.overwrite)
         print(f"wrote {args.plot}")
-    return 0
+    return code
+
+
+def _pareto_run(args):
+    """The grid through the executor: a row per scene run as it arrives (its sample kept in the
+    row, so that --resume rebuilds the table from the database); (rows, exit code)."""
+    from ..scenes.pareto import pareto_points, pareto_rows
+
+    grid = dict(seeds=tuple(args.seeds)) if args.seeds else None
+    done = {}
+    if args.resume and finished(args):
+        from ase.db import connect
+
+        done = {row.scene_key: json.loads(row.pareto_sample) for row in connect(args.db).select("pareto_sample")
+                if "failed" not in row}
+    points = [p for group in pareto_points(args.quick, grid)[1] for p in group]
+
+    def write(point, report):
+        write_state(args.db, dict(report, variant=point.values["knobs"][0], seed=point.values["seed"]), point.key,
+                    extra=dict(pareto_sample=json.dumps(report["sample"])))
+
+    skipped = sum(p.key in done for p in points)
+    stream = Stream(args, len(points) - skipped, write)
+    with open(args.samples, "w") if args.samples else contextlib.nullcontext() as samples, \
+            open_executor(args) as executor:
+        rows = pareto_rows(quick=args.quick, logfile=None if args.quiet else sys.stdout, samples_file=samples,
+                           grid=grid, on_done=stream, executor=executor, done=done)
+    return rows, stream.exit_code(skipped)

@@ -29,6 +29,9 @@ A row holds
   * ``data``: the spring table (``pairs``, ``stiffness``, ``rest_length``, ``n_nodes``) and
     the network (``reference_positions``, ``inner``, ``box``, ``cutoff``).
 
+``write_failure`` records a run that raised (its reason under ``failed``, no atoms);
+``finished_keys`` lists the ``scene_key`` of the finished rows, for a resumed run.
+
 Each row is written in its own transaction (``with db:``): a run that fails or is
 interrupted leaves the database readable, holding the rows of the states that finished.
 """
@@ -48,7 +51,7 @@ from ..model.network import Network
 from ..model.springs import SpringTable
 
 KEYS = ("scene", "variant", "seed", "cutoff", "nodes", "springs", "material_K", "material_nu", "material_C", "D",
-        "stress_volume")
+        "stress_volume", "scene_key", "failed")
 
 
 def _database(db) -> Database:
@@ -79,11 +82,13 @@ def flat_metrics(metrics: dict, prefix: str = "") -> tuple[dict, dict]:
 
 def write_row(db, network: Network, springs: SpringTable, atoms: Atoms, material: Material | None = None,
               D: float | None = None, scene: str | None = None, variant: str | None = None,
-              seed: int | None = None, metrics: dict | None = None) -> int:
+              seed: int | None = None, metrics: dict | None = None, scene_key: str | None = None) -> int:
     """Write the state ``atoms`` of ``network`` with ``springs`` as one row; returns its id.
 
     Give ``material`` or ``D`` (default: those of ``atoms.calc`` if it is an
-    MSMCalculator, whose ``volume`` is kept in any case).  The energy, forces and stress are evaluated here with a fresh
+    MSMCalculator, whose ``volume`` is kept in any case); ``scene_key`` (a stable key of the
+    scene that made the state, ``ase_msm.scenes.executor.scene_key``) lets a resumed run
+    skip it (``finished_keys``).  The energy, forces and stress are evaluated here with a fresh
     MSMCalculator, so they belong to exactly the stored table and dispersion.
     """
     if material is None and D is None:
@@ -109,16 +114,41 @@ def write_row(db, network: Network, springs: SpringTable, atoms: Atoms, material
         pairs.update(material_K=material.K, material_nu=material.nu, material_C=material.C)
     if volume is not None:
         pairs["stress_volume"] = volume
-    pairs.update({k: v for k, v in dict(scene=scene, variant=variant, seed=seed).items() if v is not None})
+    pairs.update({k: v for k, v in dict(scene=scene, variant=variant, seed=seed, scene_key=scene_key).items()
+                  if v is not None})
     extra, arrays = flat_metrics(metrics or {})
     pairs.update(extra)
     data = dict(springs.todict(), reference_positions=network.positions, inner=network.inner,
                 box=network.box, cutoff=network.cutoff, arrays=arrays)
+    return _write(db, state, pairs, data)
+
+
+def _write(db, atoms, pairs, data):
     db = _database(db)
     if getattr(db, "connection", None) is not None:  # already inside the caller's transaction
-        return db.write(state, key_value_pairs=pairs, data=data)
+        return db.write(atoms, key_value_pairs=pairs, data=data)
     with db:
-        return db.write(state, key_value_pairs=pairs, data=data)
+        return db.write(atoms, key_value_pairs=pairs, data=data)
+
+
+def write_failure(db, scene: str, failed: str, scene_key: str | None = None, variant: str | None = None,
+                  seed: int | None = None) -> int:
+    """One row (no atoms, in its own transaction) for a run that did not finish: ``failed``
+    holds the reason (the error's type and message); returns its id.  ``finished_keys``
+    leaves it out, so a resumed run tries it again."""
+    pairs = {k: v for k, v in dict(scene=scene, failed=failed, scene_key=scene_key, variant=variant,
+                                   seed=seed).items() if v is not None}
+    return _write(db, Atoms(), pairs, {})
+
+
+def finished_keys(db) -> set:
+    """The ``scene_key`` of every row of ``db`` that holds a finished state (not ``failed``);
+    empty if ``db`` is a file that does not exist yet."""
+    import os
+
+    if isinstance(db, (str, os.PathLike)) and "://" not in str(db) and not os.path.exists(db):
+        return set()
+    return {row.scene_key for row in _database(db).select("scene_key") if "failed" not in row}
 
 
 def read_row(db, selection=None, **query) -> tuple[Network, SpringTable, Atoms]:

@@ -12,14 +12,12 @@ the samples keep the wall seconds too.
 import csv
 import itertools
 import json
-import time
 
 import numpy as np
 
 from ..base.threads import one_blas_thread
-from ..static.newton import ConvergenceError
 from ..tuning.registry import PAPER_VARIANTS as VARIANTS
-from .run import run_scene
+from .executor import Point, Serial, scene_key
 from .spec import scene_from_dict
 
 BOXES = dict(cube_box=[10.0, 10.0, 10.0], block_box=[35.0, 7.5, 7.5])
@@ -73,41 +71,70 @@ def _value(report, where):
     return where(report) if callable(where) else report["metrics"][where[0]][where[1]]
 
 
-@one_blas_thread  # BLAS pinned to one thread around the numba work (ase_msm.base.threads)
-def pareto_rows(quick=False, logfile=None, grid=None, samples_file=None, on_report=None):
-    """The grid's rows (``grid`` overrides keys of FULL / QUICK / BOXES): knobs, then
-    ``<measure>``/``<measure>_sd`` and ``t_<kind>_<stage>`` (mean and spread over seeds),
-    ``t_cube``, ``t_block``, ``t_total`` and ``front`` (the measures for which the row is
-    Pareto-optimal against its scene's time).  ``samples_file``: an open text file that gets
-    one JSON line per scene run as it finishes (``rows_from_samples`` reads them back);
-    ``on_report(report)`` sees every scene's report (e.g. to write a database row)."""
+def pareto_points(quick=False, grid=None):
+    """(grid, groups): the grid's settings (FULL / QUICK / BOXES, keys overridden by ``grid``)
+    and its scene runs as groups of ``executor.Point`` (one network and material each, so a
+    group shares its build, tunings and relaxations); a point's ``values`` are its kind,
+    seed and knobs."""
     grid = {**BOXES, **(QUICK if quick else FULL), **(grid or {})}
-    samples = []
-    t0 = time.perf_counter()
-    groups = list(itertools.product(grid["seeds"], grid["cutoffs"], grid["nus"]))
-    for i, (seed, cutoff, nu) in enumerate(groups):
+    groups, index = [], 0
+    for seed, cutoff, nu in itertools.product(grid["seeds"], grid["cutoffs"], grid["nus"]):
         for kind in ("cube", "block"):
-            cache = {}  # shared by the rows of one network and material: no repeated build, tuning, relaxation
+            group = []
             for variant, (solver, fmax), radius in itertools.product(grid["variants"], grid["solvers"],
                                                                      grid["radii"] if kind == "cube" else [None]):
                 scene = _scene(kind, grid[f"{kind}_box"], seed, variant, cutoff, radius or 1.5, solver, fmax, nu)
-                try:
-                    report = run_scene(scene, cache=cache)
-                except ConvergenceError as error:  # the setting gets no row; the run goes on
-                    if logfile is not None:
-                        logfile.write(f"pareto: {scene.name}: failed: {error}\n")
-                    continue
-                if on_report is not None:
-                    on_report(report)
-                sample = _sample(report, kind, seed, [variant, cutoff, radius, solver, fmax, nu])
-                samples.append(sample)
-                if samples_file is not None:
-                    samples_file.write(json.dumps(sample) + "\n")
-                    samples_file.flush()
-        if logfile is not None:
-            logfile.write(f"pareto: {time.strftime('%H:%M:%S')} group {i + 1}/{len(groups)} (seed {seed}, cutoff "
-                          f"{cutoff}, nu {nu}) done, {time.perf_counter() - t0:.1f} s\n")
-            logfile.flush()
+                values = dict(kind=kind, seed=seed, knobs=[variant, cutoff, radius, solver, fmax, nu])
+                group.append(Point(index, values, scene, scene_key(scene), scene.name))
+                index += 1
+            groups.append(group)
+    return grid, groups
+
+
+@one_blas_thread  # BLAS pinned to one thread around the numba work (ase_msm.base.threads)
+def pareto_rows(quick=False, logfile=None, grid=None, samples_file=None, on_done=None, executor=None, done=None):
+    """The grid's rows (``grid`` overrides keys of FULL / QUICK / BOXES): knobs, then
+    ``<measure>``/``<measure>_sd`` and ``t_<kind>_<stage>`` (mean and spread over seeds),
+    ``t_cube``, ``t_block``, ``t_total`` and ``front`` (the measures for which the row is
+    Pareto-optimal against its scene's time).
+
+    Parameters
+    ----------
+    quick : bool
+        The small grid (QUICK) instead of FULL.
+    logfile : file-like, optional
+        One line per failed scene run.
+    grid : dict, optional
+        Keys of FULL / QUICK / BOXES to override (``seeds``, ``cutoffs``, ...).
+    samples_file : file-like, optional
+        Gets one JSON line per scene run as it finishes (``rows_from_samples`` reads them back).
+    on_done : callable, optional
+        ``on_done(point, report)`` for every scene run as it finishes (e.g. a database row);
+        ``report["sample"]`` is its sample.
+    executor : optional
+        ``executor.Serial()`` (default) or a ``cluster.DaskExecutor``.
+    done : dict, optional
+        {scene_key: sample} of runs already made (``--resume``): not run again, their samples used.
+    """
+    grid, groups = pareto_points(quick, grid)
+    done = done or {}
+    samples = [done[p.key] for group in groups for p in group if p.key in done]
+
+    def arrived(point, report):
+        if "failed" in report:  # the setting gets no row; the run goes on
+            if logfile is not None:
+                logfile.write(f"pareto: {point.scene.name}: failed: {report['failed']}\n")
+        else:
+            report["sample"] = _sample(report, point.values["kind"], point.values["seed"], point.values["knobs"])
+            samples.append(report["sample"])
+            if samples_file is not None:
+                samples_file.write(json.dumps(report["sample"]) + "\n")
+                samples_file.flush()
+        if on_done is not None:
+            on_done(point, report)
+
+    todo = [[p for p in group if p.key not in done] for group in groups]
+    (executor or Serial()).run([group for group in todo if group], arrived)
     return rows_from_samples(samples, grid["radii"])
 
 

@@ -106,3 +106,24 @@ def run_scene(scene, logfile=None, cache=None, overwrite=False):
     report["times"]["total"] = time.perf_counter() - t_start
     report["counts"] = dict(report["counts"])
     return report
+
+
+def failed_report(scene, message):
+    """The report of a point that did not finish: ``failed`` holds the reason."""
+    return dict(scene=scene.name, failed=message, effects=[], times={}, cpu_times={}, metrics={}, cached={},
+                cached_cpu={}, counts={}, files={})
+
+
+def run_group(scenes, logfile=None, overwrite=False, cache=None):
+    """Run ``scenes`` in order with one cache of shared effects; [report], one per scene.
+
+    A scene that raises (an Exception) gets ``failed_report`` with the error's type and
+    message; the others still run.  The task function of every executor."""
+    cache = {} if cache is None else cache
+    reports = []
+    for scene in scenes:
+        try:
+            reports.append(run_scene(scene, logfile, cache, overwrite))
+        except Exception as error:  # noqa: BLE001 - recorded in the point's report and row, the run goes on
+            reports.append(failed_report(scene, f"{type(error).__name__}: {error}"))
+    return reports

@@ -168,8 +168,10 @@ def test_cube_writes_one_row_per_state(capsys, tmp_path, monkeypatch):
     small = {seed: random_network(box=(5.0, 5.0, 5.0), seed=seed) for seed in (1, 2)}
     assert cli.main(["cube", "--quiet", "--rules", "k", "kL", "--seeds", "1", "2", "--db", "r.db"]) == 0
     rows = list(connect("r.db").select(scene="cube"))
-    assert [(row.variant, row.seed) for row in rows] == [("k const", 1), ("k const", 2), ("kL const", 1),
-                                                         ("kL const", 2)]
+    # one row per state, written as each arrives (the points of one network run together)
+    assert sorted((row.variant, row.seed) for row in rows) == [("k const", 1), ("k const", 2), ("kL const", 1),
+                                                               ("kL const", 2)]
+    assert len({row.scene_key for row in rows}) == 4
     assert all(row.converged and row.nodes == len(small[row.seed]) for row in rows)
 
 
