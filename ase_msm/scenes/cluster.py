@@ -149,11 +149,11 @@ class DaskExecutor:
 
     def _arrived(self, group, result, on_done, logfile, overwrite):
         if isinstance(result, BaseException):
-            result = [failed_report(p.scene, self._reason(result)) for p in group]
+            result = [failed_report(p.scene, self.failure(result)) for p in group]
         for point, report in zip(group, result):
             on_done(point, receive(report, logfile, overwrite))
 
-    def _reason(self, error):
+    def failure(self, error):
         """A task's failure in words: a KilledWorker names the memory limit when the nanny's
         memory monitor restarted its worker."""
         distributed = _distributed()
