@@ -92,10 +92,14 @@ class Serial:
     workers = 1
 
     def run(self, groups, on_done, logfile=None, overwrite=False, cache=None):
-        """Run each group (a fresh cache each, or the one ``cache``); ``on_done(point, report)``
-        after each point."""
+        """Run each group with ``cache`` (default: a fresh one per network; consecutive groups
+        on one network share it); ``on_done(point, report)`` after each point."""
+        shared, network = cache, None
         for group in groups:
-            shared = {} if cache is None else cache
+            key = cache_keys(group[0].scene)["network"]
+            if cache is None and key != network:
+                shared = {}
+            network = key
             for point in group:
                 on_done(point, run_group([point.scene], logfile, overwrite, shared)[0])
 

@@ -73,21 +73,20 @@ def _value(report, where):
 
 def pareto_points(quick=False, grid=None):
     """(grid, groups): the grid's settings (FULL / QUICK / BOXES, keys overridden by ``grid``)
-    and its scene runs as groups of ``executor.Point`` (one network and material each, so a
-    group shares its build, tunings and relaxations); a point's ``values`` are its kind,
-    seed and knobs."""
+    and its scene runs as groups of ``executor.Point`` (one network, material and variant each,
+    so a group shares its tuning and relaxations; the serial executor also shares the network
+    between consecutive groups); a point's ``values`` are its kind, seed and knobs."""
     grid = {**BOXES, **(QUICK if quick else FULL), **(grid or {})}
     groups, index = [], 0
-    for seed, cutoff, nu in itertools.product(grid["seeds"], grid["cutoffs"], grid["nus"]):
-        for kind in ("cube", "block"):
-            group = []
-            for variant, (solver, fmax), radius in itertools.product(grid["variants"], grid["solvers"],
-                                                                     grid["radii"] if kind == "cube" else [None]):
-                scene = _scene(kind, grid[f"{kind}_box"], seed, variant, cutoff, radius or 1.5, solver, fmax, nu)
-                values = dict(kind=kind, seed=seed, knobs=[variant, cutoff, radius, solver, fmax, nu])
-                group.append(Point(index, values, scene, scene_key(scene), scene.name))
-                index += 1
-            groups.append(group)
+    for seed, cutoff, nu, kind, variant in itertools.product(grid["seeds"], grid["cutoffs"], grid["nus"],
+                                                             ("cube", "block"), grid["variants"]):
+        group = []
+        for (solver, fmax), radius in itertools.product(grid["solvers"], grid["radii"] if kind == "cube" else [None]):
+            scene = _scene(kind, grid[f"{kind}_box"], seed, variant, cutoff, radius or 1.5, solver, fmax, nu)
+            values = dict(kind=kind, seed=seed, knobs=[variant, cutoff, radius, solver, fmax, nu])
+            group.append(Point(index, values, scene, scene_key(scene), scene.name))
+            index += 1
+        groups.append(group)
     return grid, groups
 
 

@@ -70,3 +70,31 @@ def test_pareto_cli_refuses_existing_files(tmp_path, capsys):
         main(["pareto", "--quick", "--csv", str(tmp_path / "p.csv")])
     assert exit_.value.code == 2 and "exists" in capsys.readouterr().err
     assert (tmp_path / "p.csv").read_text() == "keep"
+
+
+def test_pareto_resume_rebuilds_the_table_from_the_database(tmp_path, monkeypatch, capsys):
+    """Each scene run is a row with its sample; after losing three rows (an interrupted run),
+    --resume runs just those three and prints the same table of measures."""
+    from ase.db import connect
+
+    import ase_msm.scenes.pareto as pareto
+    from ase_msm.base.counters import COUNTS
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(pareto, "QUICK", dict(seeds=(1,), variants=("k const", "kL const"), cutoffs=(0.885,),
+                                              radii=(1.0, 1.5), solvers=(("newton", 1e-8),), nus=(0.25,)))
+    monkeypatch.setattr(pareto, "BOXES", dict(cube_box=[5.0, 5.0, 5.0], block_box=[10.0, 4.0, 4.0]))
+    assert main(["pareto", "--quick", "--db", "r.db", "--csv", "all.csv"]) == 0
+    db = connect("r.db")
+    assert len(db) == 6  # 2 variants x (2 radii on the cube + 1 block)
+    db.delete([row.id for row in db.select()][-3:])
+    relaxations = COUNTS["relaxation"]
+    assert main(["pareto", "--quick", "--db", "r.db", "--resume", "--csv", "resumed.csv"]) == 0
+    assert "3 point(s) already in r.db, not run" in capsys.readouterr().err
+    assert COUNTS["relaxation"] - relaxations <= 3 and len(connect("r.db")) == 6
+    tables = []
+    for name in ("all.csv", "resumed.csv"):
+        with open(name) as handle:
+            tables.append([{k: v for k, v in row.items() if not k.startswith("t_") and k != "front"}
+                           for row in csv.DictReader(handle)])
+    assert sorted(tables[0], key=str) == sorted(tables[1], key=str) and len(tables[0]) == 4
