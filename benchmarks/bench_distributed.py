@@ -50,7 +50,8 @@ def overhead(n=60, repeats=3):
             remote.append(time.perf_counter() - t0)
     s, d = min(serial), min(remote)
     print(f"overhead: {n} tiny scenes (3^3 cube, ~190 nodes, bulk stress): serial {s / n * 1e3:.1f} ms/point, "
-          f"1 Dask worker {d / n * 1e3:.1f} ms/point: {(d - s) / n * 1e3:.1f} ms per task (best of {repeats}; {load()})")
+          f"1 Dask worker {d / n * 1e3:.1f} ms/point: {(d - s) / n * 1e3:.1f} ms per task "
+          f"(best of {repeats}; {load()})")
 
 
 def _kernel_counts(_):
@@ -102,17 +103,19 @@ def _noop(i):
 
 def rate(n=10_000):
     """n tiny tasks (return the argument) submitted at once to two workers: tasks per second
-    from the first submit to the last result."""
+    from the first submit to the last result, and per CPU second of the client's process
+    (which holds the LocalCluster's scheduler): the rate a core of its own would give."""
     import distributed
 
     with DaskExecutor(workers=2) as dask:
         dask.client.gather(dask.client.map(_noop, range(100), pure=False))  # warm up
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         futures = dask.client.map(_noop, range(n), pure=False)
         for _ in distributed.as_completed(futures, loop=dask.client.loop):
             pass
-        seconds = time.perf_counter() - t0
-    print(f"rate: {n} tiny tasks on 2 workers in {seconds:.1f} s: {n / seconds:.0f} tasks/s ({load()})")
+        seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
+    print(f"rate: {n} tiny tasks on 2 workers in {seconds:.1f} s wall: {n / seconds:.0f} tasks/s; the client and "
+          f"scheduler (one process) used {cpu:.1f} CPU s: {n / cpu:.0f} tasks per CPU second ({load()})")
     return n / seconds
 
 

@@ -52,8 +52,8 @@ def open_executor(args):
         chosen = executor(args.workers, args.scheduler, args.memory_limit)
     except MissingDask as error:
         parser.error(f"--workers / --scheduler: {error}")
-    except ValueError as error:
-        parser.error(f"--scheduler: {error}")
+    except ValueError as error:  # an unreachable scheduler, a memory limit that is not a size
+        parser.error(str(error).replace("scheduler=", "--scheduler ").replace("memory_limit=", "--memory-limit "))
     if chosen.dashboard and not args.quiet:
         print(f"ase-msm {args.command}: Dask cluster of {chosen.workers} worker(s), dashboard {chosen.dashboard}",
               file=sys.stderr)

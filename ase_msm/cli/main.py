@@ -15,7 +15,6 @@ import sys
 from ..base.threads import one_blas_thread
 from ..base.versions import package_version
 from . import paper_commands as paper
-from .execution import add_executor_options
 from .args import (
     add_common_options,
     check_outputs,
@@ -29,6 +28,7 @@ from .args import (
     seed,
     strain,
 )
+from .execution import add_executor_options
 from .scene_commands import add_commands as add_scene_commands
 from .tables import elastic_report
 

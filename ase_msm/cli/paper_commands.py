@@ -153,7 +153,10 @@ def young_table(args):
         results = run_sweep(raw, scene, executor=executor, on_done=stream, skip=done)
     code = stream.exit_code(sum(p.key in done for p in points))
     if not args.sweep:
-        net = results[0][1]["network"]
+        finished_runs = [r for _, r in results if "failed" not in r]
+        if not finished_runs:
+            return code
+        net = finished_runs[0]["network"]
         print(f"Network({net['nodes']} nodes, {net['springs']} springs, {net['S']:.2f} springs per inner node)")
         print(f"{'variant':>9} {'E Eq.24':>8} {'E/E_th':>7} {'F/A E/E_th':>10} {'t s':>6}")
         for point, r in results:

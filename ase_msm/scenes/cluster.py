@@ -121,6 +121,13 @@ class DaskExecutor:
             raise ValueError(f"give workers or scheduler, not both or neither (workers={workers!r}, "
                              f"scheduler={scheduler!r})")
         self.memory_limit, self.cluster = memory_limit, None
+        if memory_limit != "auto":
+            from dask.utils import parse_bytes
+
+            try:
+                parse_bytes(memory_limit) if isinstance(memory_limit, str) else int(memory_limit)
+            except (ValueError, TypeError) as error:
+                raise ValueError(f"memory_limit={memory_limit!r}: not a size such as 2GB or 'auto' ({error})") from None
         if workers is not None:
             if not isinstance(workers, int) or workers < 1:
                 raise ValueError(f"workers={workers!r}: must be an integer >= 1")

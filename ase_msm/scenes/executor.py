@@ -26,6 +26,7 @@ from .cluster import INSTALL, PINNED, DaskExecutor, MissingDask  # noqa: F401  (
 from .plan import cache_keys
 from .run import run_group
 
+
 @dataclass
 class Point:
     """One point of a multi-point run: ``index`` in the run, the sweep ``values`` that made
@@ -102,15 +103,6 @@ class Serial:
             network = key
             for point in group:
                 on_done(point, run_group([point.scene], logfile, overwrite, shared)[0])
-
-    def map(self, function, items, on_done):
-        """``on_done(item, function(item))`` for each item, or ``on_done(item, error)``."""
-        for item in items:
-            try:
-                result = function(item)
-            except Exception as error:  # noqa: BLE001 - handed to the caller, as a cluster does
-                result = error
-            on_done(item, result)
 
     def close(self):
         pass

@@ -25,6 +25,7 @@ SWEEP = dict(name="small", outputs=["bulk_stress", "kl_score"], network=dict(box
 def cluster():
     """One LocalCluster of two single-threaded workers (1 GB each) for the Dask tests: starting
     one and importing ase_msm in its workers is most of their time."""
+    pytest.importorskip("distributed")
     from ase_msm.scenes.cluster import DaskExecutor
 
     with DaskExecutor(workers=2, memory_limit="1GB") as executor:
@@ -40,7 +41,8 @@ def scene_file(tmp_path, **changes):
 
 def without_times(text):
     """Printed reports less the lines that hold times (effects, totals) and the log lines."""
-    return [line for line in text.splitlines() if not line.lstrip().startswith(("effects:", "total", "small[", "wrote"))]
+    skipped = ("effects:", "total", "small[", "wrote")
+    return [line for line in text.splitlines() if not line.lstrip().startswith(skipped)]
 
 
 def test_scene_key_is_stable_and_tells_scenes_apart(tmp_path):
@@ -62,7 +64,8 @@ def test_serial_and_two_workers_print_the_same_numbers(tmp_path, monkeypatch, ca
     path = scene_file(tmp_path)
     assert main(["run", path, "--json", "serial.json", "--db", "serial.db"]) == 0
     serial = capsys.readouterr().out
-    assert main(["run", path, "--json", "dask.json", "--db", "dask.db", "--scheduler", cluster.client.scheduler.address]) == 0
+    address = cluster.client.scheduler.address
+    assert main(["run", path, "--json", "dask.json", "--db", "dask.db", "--scheduler", address]) == 0
     captured = capsys.readouterr()
     assert "Dask cluster of 2 worker(s), dashboard http://" in captured.err
     assert without_times(serial) == without_times(captured.out)  # the reports, log lines aside
@@ -124,6 +127,13 @@ def test_workers_without_dask_say_how_to_install_it(tmp_path, monkeypatch, capsy
         main(["run", scene_file(tmp_path), "--workers", "2"])
     assert stop.value.code == 2
     assert "pip install 'ase_msm[distributed]'" in capsys.readouterr().err
+
+
+def test_a_memory_limit_that_is_not_a_size_is_an_argparse_error(tmp_path, capsys):
+    pytest.importorskip("distributed")
+    with pytest.raises(SystemExit) as stop:
+        main(["run", scene_file(tmp_path), "--workers", "2", "--memory-limit", "lots"])
+    assert stop.value.code == 2 and "--memory-limit 'lots': not a size such as 2GB" in capsys.readouterr().err
 
 
 def test_progress_shows_done_total_elapsed_and_eta(capsys):
