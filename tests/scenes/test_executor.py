@@ -7,6 +7,7 @@ import sys
 
 import pytest
 from ase.db import connect
+from ase.io import read
 
 import ase_msm.scenes.run as scene_run
 from ase_msm.base.counters import COUNTS
@@ -59,23 +60,33 @@ def test_scene_key_is_stable_and_tells_scenes_apart(tmp_path):
 
 def test_serial_and_two_workers_print_the_same_numbers(tmp_path, monkeypatch, capsys, cluster):
     """The same sweep in this process and on the two workers (``--scheduler``: the LocalCluster
-    that ``--workers 2`` starts): the same printed digits, JSON metrics and database rows."""
-    monkeypatch.chdir(tmp_path)
-    path = scene_file(tmp_path)
-    assert main(["run", path, "--json", "serial.json", "--db", "serial.db"]) == 0
+    that ``--workers 2`` starts): the same printed digits, JSON metrics, database rows and
+    trajectories (which the workers send back and the client writes)."""
+    path = scene_file(tmp_path, outputs=["bulk_stress", "kl_score", "trajectory"])
+    for name in ("serial", "dask"):
+        os.mkdir(tmp_path / name)
+    monkeypatch.chdir(tmp_path / "serial")
+    assert main(["run", path, "--json", "r.json", "--db", "r.db"]) == 0
     serial = capsys.readouterr().out
-    address = cluster.client.scheduler.address
-    assert main(["run", path, "--json", "dask.json", "--db", "dask.db", "--scheduler", address]) == 0
+    monkeypatch.chdir(tmp_path / "dask")
+    assert main(["run", path, "--json", "r.json", "--db", "r.db", "--scheduler", cluster.client.scheduler.address]) == 0
     captured = capsys.readouterr()
     assert "Dask cluster of 2 worker(s), dashboard http://" in captured.err
     assert without_times(serial) == without_times(captured.out)  # the reports, log lines aside
     assert sum(line.startswith("small[") for line in captured.out.splitlines()) > 4  # the workers' log lines came
-    a, b = (json.load(open(name)) for name in ("serial.json", "dask.json"))
-    assert [r["metrics"] for r in a] == [r["metrics"] for r in b]  # every digit
+    a, b = (json.load(open(tmp_path / name / "r.json")) for name in ("serial", "dask"))
+    assert [r["metrics"] for r in a] == [r["metrics"] for r in b]  # every digit, the files' names included
     assert [list(r["cached"]) for r in a] == [list(r["cached"]) for r in b]  # the same sharing
-    rows = {db: {row.scene_key: row.bulk_stress_ratio for row in connect(db).select()} for db in ("serial.db",
-                                                                                                   "dask.db")}
-    assert rows["serial.db"] == rows["dask.db"] and len(rows["serial.db"]) == 4
+    rows = [{row.scene_key: row.bulk_stress_ratio for row in connect(tmp_path / name / "r.db").select()}
+            for name in ("serial", "dask")]
+    assert rows[0] == rows[1] and len(rows[0]) == 4
+    trajectories = sorted(os.listdir(tmp_path / "serial"))
+    assert trajectories == sorted(os.listdir(tmp_path / "dask")) and len([t for t in trajectories
+                                                                           if t.endswith(".traj")]) == 4
+    for name in trajectories:
+        if name.endswith(".traj"):
+            frames = [read(tmp_path / run / name, ":") for run in ("serial", "dask")]
+            assert all((x.positions == y.positions).all() for x, y in zip(*frames)) and len(frames[1]) == 2
 
 
 def test_a_point_that_raises_is_recorded_and_named(tmp_path, monkeypatch, capsys):
@@ -180,14 +191,14 @@ def test_a_killed_worker_is_replaced_and_its_task_retried(tmp_path, cluster):
 
 
 def test_a_worker_over_its_memory_limit_is_a_named_failure(cluster, monkeypatch):
-    """A task that holds 2 GB on a 1 GB worker: the nanny restarts the worker; with no retries
+    """A task that holds 1.3 GB on a 1 GB worker: the nanny restarts the worker; with no retries
     allowed the task fails at once, named as over the memory limit (not a hang)."""
     import numpy as np
 
     def hog(_):
         import time
 
-        block = np.ones(2_000_000_000 // 8)
+        block = np.ones(1_000_000_000 // 8)  # 1 GB more than the 0.3 GB of an idle worker
         time.sleep(30)
         return block.size
 
