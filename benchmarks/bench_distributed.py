@@ -3,6 +3,7 @@
   python benchmarks/bench_distributed.py overhead   # per-task overhead (ms) against the serial loop
   python benchmarks/bench_distributed.py compiles   # numba entry points made once per worker, not per task
   python benchmarks/bench_distributed.py pareto     # the Pareto grid serial against --workers 2 (--quick: QUICK)
+  python benchmarks/bench_distributed.py pareto-warm # the same, the cluster started and warmed first
   python benchmarks/bench_distributed.py rate       # 10,000 tiny tasks: the scheduler's rate
   python benchmarks/bench_distributed.py all
 
@@ -97,6 +98,30 @@ def pareto(quick):
     print(f"pareto speed-up with 2 workers: {times['serial'] / times['--workers 2']:.2f}x")
 
 
+def pareto_warm(quick, repeats=1):
+    """The grid's run alone, the cluster started and its workers warmed (ase_msm imported, numba's
+    cache loaded by one scene each): ``pareto_rows`` in this process against on 2 workers,
+    interleaved; wall seconds, and the scenes' CPU seconds summed over their reports."""
+    from ase_msm.scenes.pareto import pareto_rows
+
+    def timed(executor):
+        cpu = []
+        t0 = time.perf_counter()
+        pareto_rows(quick=quick, executor=executor,
+                    on_done=lambda p, r: cpu.append(sum(v for k, v in r.get("cpu_times", {}).items())))
+        return time.perf_counter() - t0, sum(cpu)
+
+    with DaskExecutor(workers=2) as dask:
+        dask.run([[p] for p in tiny_points(2)], lambda p, r: None)
+        for _ in range(repeats):
+            before = load()
+            serial, serial_cpu = timed(Serial())
+            remote, remote_cpu = timed(dask)
+            print(f"pareto{' --quick' if quick else ''} warm: serial {serial:.1f} s wall ({serial_cpu:.1f} CPU s in "
+                  f"the scenes), 2 workers {remote:.1f} s wall ({remote_cpu:.1f} CPU s): {serial / remote:.2f}x "
+                  f"({before} -> {load()})")
+
+
 def _noop(i):
     return i
 
@@ -122,7 +147,7 @@ def rate(n=10_000):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
-    parser.add_argument("what", choices=["overhead", "compiles", "pareto", "rate", "all"])
+    parser.add_argument("what", choices=["overhead", "compiles", "pareto", "pareto-warm", "rate", "all"])
     parser.add_argument("--quick", action="store_true", help="pareto: the QUICK grid (24 runs) instead of FULL (864)")
     args = parser.parse_args(argv)
     print(f"{os.cpu_count()} cores; {load()}; OMP {os.environ.get('OMP_NUM_THREADS')}, OPENBLAS "
@@ -135,6 +160,8 @@ def main(argv=None):
         rate()
     if args.what in ("pareto", "all"):
         pareto(args.quick)
+    if args.what in ("pareto-warm", "all"):
+        pareto_warm(args.quick)
 
 
 if __name__ == "__main__":

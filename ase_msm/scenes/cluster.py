@@ -89,7 +89,6 @@ def receive(report, logfile=None, overwrite=False):
     return report
 
 
-
 def _distributed():
     try:
         import distributed
