@@ -26,6 +26,11 @@ PINNED = {name: "1" for name in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBL
                                  "MKL_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")}
 
 
+# the worker's statistical profiler samples the task's thread every 10 ms (for the dashboard's
+# profile page): off, so that it takes neither the GIL nor CPU seconds from the scenes
+QUIET_WORKER = {"DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False"}
+
+
 class MissingDask(ImportError):
     """dask / distributed are not installed; the message says how to install them."""
 
@@ -131,7 +136,7 @@ class DaskExecutor:
             if not isinstance(workers, int) or workers < 1:
                 raise ValueError(f"workers={workers!r}: must be an integer >= 1")
             self.cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                                    memory_limit=memory_limit, env=dict(PINNED),
+                                                    memory_limit=memory_limit, env=dict(PINNED, **QUIET_WORKER),
                                                     dashboard_address=":0", silence_logs=40)
             self.client = distributed.Client(self.cluster, set_as_default=False)
         else:
