@@ -31,6 +31,7 @@ from .args import (
 )
 from .network_command import add_command as add_network_command
 from .progress import compile_notice
+from .execution import add_executor_options
 from .scene_commands import add_commands as add_scene_commands
 from .tables import elastic_report
 
@@ -118,10 +119,12 @@ def build_parser() -> argparse.ArgumentParser:
     cube.add_argument("--nu", type=poisson_ratio, default=0.25, help="Poisson ratio, in (-1, 0.5)")
     cube.add_argument("--strain", type=strain, default=0.01, help="uniform expansion (negative: compression)")
     cube.add_argument("--fmax", type=force_tolerance, default=1e-8, help="MSMNewton force tolerance, eV/Å")
+    add_executor_options(cube)
     var = _subcommand(sub, "variants", "Figures 11-13: k const, kL const, kL-tune, ikL-tune on the cube",
                       paper.variants_table, ("plot",))
     var.add_argument("--seeds", nargs="+", type=seed, default=[1], help="random seeds of the networks")
     var.add_argument("--plot", default="variants.png", help="bar plot (needs matplotlib); '' for none")
+    add_executor_options(var)
     young = _subcommand(sub, "young", "Section 6: E of a compressed block (Eq. 24); --sweep for Figure 14",
                         paper.young_table, ("plot",))
     young.add_argument("--sweep", action="store_true", help="E / E_theory against connectivity <S>")
@@ -132,6 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
     for parser_ in (cube, var, young):
         parser_.add_argument("--plan", action="store_true", help="print the scenes, their time and peak memory; "
                              "run nothing")
+    add_executor_options(young)
     add_scene_commands(sub, _subcommand)  # run SCENE.toml, pareto
     add_network_command(sub)  # network OUT.npz
     elastic = _subcommand(sub, "elastic", "the 6 x 6 elastic tensor of a periodic network, affine and relaxed, "

@@ -10,7 +10,7 @@ import sys
 
 from ..scenes.plan import describe, peak_memory, sweep_seconds, wall_seconds
 from .args import positive_float, seed
-from .progress import Progress
+from .execution import Stream, add_executor_options, finished, open_executor
 from .tables import scene_report
 
 
@@ -29,6 +29,7 @@ def add_commands(sub, subcommand):
     run.add_argument("--plan", action="store_true", help="print what would be computed, its time and peak memory; "
                      "run nothing")
     add_memory_limit(run)
+    add_executor_options(run)
     pareto = subcommand(sub, "pareto", "what accuracy costs in time: the grid of knobs, Pareto fronts marked",
                         pareto_command, ("csv", "plot", "samples"))
     pareto.add_argument("--quick", action="store_true", help="a small grid (about a minute)")
@@ -38,6 +39,7 @@ def add_commands(sub, subcommand):
     pareto.add_argument("--samples", metavar="FILE", help="write one JSON line per scene run as it finishes")
     pareto.add_argument("--from-samples", metavar="FILE", help="build the table from a samples file; run nothing")
     pareto.add_argument("--plan", action="store_true", help="print the grid's size, time and peak memory; run nothing")
+    add_executor_options(pareto)
 
 
 def add_memory_limit(parser):
@@ -48,8 +50,9 @@ def add_memory_limit(parser):
                              "(the scene key limits.memory_gb)")
 
 
-def write_state(db, report):
-    """One ase.db row (``ase_msm.io.results``) for a scene report's final state."""
+def write_state(db, report, scene_key=None, extra=None):
+    """One ase.db row (``ase_msm.io.results``) for a scene report's final state; ``scene_key``
+    (``ase_msm.scenes.executor.scene_key``) for ``--resume``, ``extra`` metrics added."""
     from ..io.results import write_row
     from ..scenes.provenance import for_row
 
@@ -57,8 +60,8 @@ def write_state(db, report):
     calibrated = state.get("D") is not None  # elastic-tune: the row's calculator has the calibrated D
     write_row(db, state["network"], state["springs"], state["atoms"], material=None if calibrated else state["material"],
               D=state["D"] if calibrated else None, scene=scene,
-              variant=report.get("variant"), seed=report.get("seed"), provenance=for_row(report),
-              metrics=dict(report["metrics"], **report.get("relaxation", {}),
+              variant=report.get("variant"), seed=report.get("seed"), scene_key=scene_key, provenance=for_row(report),
+              metrics=dict(report["metrics"], **report.get("relaxation", {}), **(extra or {}),
                            times={k.replace(" ", "_").replace("-", "_"): v for k, v in report["times"].items()}))
 
 
@@ -66,7 +69,6 @@ def run_command(args):
     from ..kernel.calculator import SpringCollapseError
     from ..scenes.run import run_scene
     from ..scenes.spec import SceneError, load_scene, sweep_points
-    from ..scenes.sweep import run_sweep
     from ..static.newton import ConvergenceError
 
     parser = args.command_parser
@@ -86,26 +88,55 @@ def run_command(args):
         given = dict(source=args.scene, overrides=list(args.set), outputs=outputs, memory_limit=args.memory_limit,
                      scene=scene.to_dict())
         if scene.sweep:
-            total = len(sweep_points(raw, scene, args.scene))
-            with Progress(total, f"ase-msm run {args.scene}", quiet=args.quiet) as progress:
-                def finished(point, report, done, total):
-                    report["input"] = given
-                    progress.clear()
-                    print(scene_report(report, point), flush=True)  # each point's report as it finishes
-                    progress.advance(note=report["scene"])
-                results = run_sweep(raw, scene, args.scene, progress.above(log), args.overwrite, on_result=finished)
-        else:
-            results = [({}, dict(run_scene(scene, log, overwrite=args.overwrite), input=given))]
-            print(scene_report(results[0][1]))
+            return _run_points(args, raw, scene, log, given)
+        from ..scenes.executor import scene_key
+
+        key = scene_key(scene)
+        if key in finished(args):
+            print(f"ase-msm run: --resume: {scene.name} is already in {args.db}, not run", file=sys.stderr)
+            return 0
+        results = [({}, dict(run_scene(scene, log, overwrite=args.overwrite), input=given))]
     except (SceneError, FileExistsError) as error:
         parser.error(str(error))
     except (ConvergenceError, SpringCollapseError) as error:  # the physics failed, not the command line
         print(f"ase-msm run: {args.scene}: {type(error).__name__}: {error}", file=sys.stderr)
         return 1
+    if args.db:
+        write_state(args.db, dict(results[0][1], variant=scene.stiffness.variant, seed=scene.network.seed), key)
+    return _print_results(args, scene, results)
+
+
+def _run_points(args, raw, scene, log, given):
+    """A sweep: its points through the executor, a row each as it arrives, the reports in grid order
+    (each holding ``input``, the command's ``given`` source and overrides)."""
+    from ..scenes.spec import SceneError
+    from ..scenes.sweep import run_sweep, sweep_grid
+
+    def write(point, report):
+        report["input"] = given
+        write_state(args.db, dict(report, variant=scene_of(raw, point.values, "stiffness.variant"),
+                                  seed=scene_of(raw, point.values, "network.seed")), point.key)
+
+    done = finished(args)
+    points = sweep_grid(raw, scene, args.scene)
+    skipped = sum(p.key in done for p in points)
+    stream = Stream(args, len(points) - skipped, write)
+    try:
+        with open_executor(args) as executor:
+            results = run_sweep(raw, scene, args.scene, log, args.overwrite, executor=executor, on_done=stream,
+                                skip=done)
+    except (SceneError, FileExistsError) as error:
+        args.command_parser.error(str(error))
+    for _, report in results:
+        report["input"] = given
+    code = _print_results(args, scene, results)
+    return max(code, stream.exit_code(skipped))
+
+
+def _print_results(args, scene, results):
+    """The reports (and --json); 1 if a relaxation did not converge or a point failed."""
     for point, report in results:
-        if args.db and "state" in report:
-            write_state(args.db, dict(report, variant=scene_of(raw, point, "stiffness.variant"),
-                                      seed=scene_of(raw, point, "network.seed")))
+        print(scene_report(report, point))
     if args.json:
         from ..base.atomic import write_atomically
 
@@ -142,7 +173,7 @@ def scene_of(raw, point, key):
 
 
 def pareto_command(args):
-    from ..scenes.pareto import pareto_rows, rows_from_samples, write_csv
+    from ..scenes.pareto import rows_from_samples, write_csv
     from .plots import plot_pareto
     from .tables import format_table
 
@@ -155,22 +186,11 @@ def pareto_command(args):
             parser.error(f"--from-samples {args.from_samples}: not a readable samples file ({error})")
         if not rows:
             parser.error(f"--from-samples {args.from_samples}: no setting has both a cube and a block sample")
+        code = 0
     else:
-        from ..scenes.pareto import grid_scenes
-
-        grid = dict(seeds=tuple(args.seeds)) if args.seeds else None
-        scenes = grid_scenes(args.quick, grid)
         if args.plan:
-            return pareto_plan(scenes)
-        with open(args.samples, "w") if args.samples else contextlib.nullcontext() as samples, \
-                Progress(len(scenes), "ase-msm pareto", quiet=args.quiet) as progress:
-            def finished(report, sample):
-                if args.db and sample is not None:
-                    write_state(args.db, report)
-                progress.clear()
-                print(sample_line(report, sample), flush=True)  # each scene run as it finishes
-                progress.advance(note=report["scene"])
-            rows = pareto_rows(quick=args.quick, logfile=None, samples_file=samples, grid=grid, on_report=finished)
+            return pareto_plan(args)
+        rows, code = _pareto_run(args)
     print(format_table(rows))
     if args.csv:
         write_csv(rows, args.csv, args.overwrite)
@@ -178,31 +198,54 @@ def pareto_command(args):
     if args.plot:
         plot_pareto(rows, args.plot, args.overwrite)
         print(f"wrote {args.plot}")
-    return 0
+    return code
 
 
-def sample_line(report, sample):
-    """One scene run of the Pareto grid: its name, measures and CPU seconds."""
-    if sample is None:
-        return f"  {report['scene']}: failed: {report['failed'][:100]}"
-    values = "  ".join(f"{k} {v:.4g}" for k, v in sample["values"].items())
-    return f"  {report['scene']:<42} {values}  cpu {sum(sample['stages'].values()):.2f} s"
+def _pareto_run(args):
+    """The grid through the executor: a row per scene run as it arrives (its sample kept in the
+    row, so that --resume rebuilds the table from the database); (rows, exit code)."""
+    from ..scenes.pareto import pareto_points, pareto_rows
+
+    grid = dict(seeds=tuple(args.seeds)) if args.seeds else None
+    done = {}
+    if args.resume and finished(args):
+        from ase.db import connect
+
+        done = {row.scene_key: json.loads(row.pareto_sample) for row in connect(args.db).select("pareto_sample")
+                if "failed" not in row}
+    points = [p for group in pareto_points(args.quick, grid)[1] for p in group]
+
+    def write(point, report):
+        write_state(args.db, dict(report, variant=point.values["knobs"][0], seed=point.values["seed"]), point.key,
+                    extra=dict(pareto_sample=json.dumps(report["sample"])))
+
+    skipped = sum(p.key in done for p in points)
+    stream = Stream(args, len(points) - skipped, write)
+    with open(args.samples, "w") if args.samples else contextlib.nullcontext() as samples, \
+            open_executor(args) as executor:
+        rows = pareto_rows(quick=args.quick, logfile=None if args.quiet else sys.stdout, samples_file=samples,
+                           grid=grid, on_done=stream, executor=executor, done=done)
+    return rows, stream.exit_code(skipped)
 
 
-def pareto_plan(scenes):
+def pareto_plan(args):
     """``pareto --plan``: the grid's size, its estimated time (shared effects counted once
-    per network and material, as the run shares them) and peak memory."""
+    per task: one network, material and variant, as the run shares them) and peak memory."""
     from ..base.memory import free_memory, gigabytes
+    from ..scenes.pareto import pareto_points
     from ..scenes.plan import estimate
 
-    seen, seconds = {}, 0.0
-    for group, kind, scene, _ in scenes:
-        seconds += sum(t for _, t in estimate(scene, seen.setdefault((group, kind), set())))
-    groups = {group for group, _, _, _ in scenes}
-    peak = max(peak_memory(scene) for _, _, scene, _ in scenes)
-    print(f"pareto grid: {len(scenes)} scene runs ({sum(k == 'cube' for _, k, _, _ in scenes)} cube, "
-          f"{sum(k == 'block' for _, k, _, _ in scenes)} block) over {len(groups)} (seed, cutoff, nu) groups")
+    groups = pareto_points(args.quick, dict(seeds=tuple(args.seeds)) if args.seeds else None)[1]
+    seconds = 0.0
+    for group in groups:
+        seen = set()
+        seconds += sum(t for p in group for _, t in estimate(p.scene, seen))
+    scenes = [p for group in groups for p in group]
+    peak = max(peak_memory(p.scene) for p in scenes)
+    cubes = sum(p.values["kind"] == "cube" for p in scenes)
+    print(f"pareto grid: {len(scenes)} scene runs ({cubes} cube, {len(scenes) - cubes} block) in {len(groups)} "
+          "tasks (one network, material and variant each)")
     print(f"estimated time ~{seconds:.0f} s ({seconds / 60:.1f} min; networks, tunings and relaxations shared within a "
-          f"group counted once), ~{wall_seconds(seconds) / 60:.1f} min of wall time at the current load; peak memory "
+          f"task counted once), ~{wall_seconds(seconds) / 60:.1f} min of wall time at the current load; peak memory "
           f"~{peak / 1e9:.2f} GB ({gigabytes(free_memory())} free now)")
     return 0

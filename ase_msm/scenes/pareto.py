@@ -12,14 +12,12 @@ the samples keep the wall seconds too.
 import csv
 import itertools
 import json
-import time
 
 import numpy as np
 
 from ..base.threads import one_blas_thread
-from ..static.newton import ConvergenceError
 from ..tuning.registry import PAPER_VARIANTS as VARIANTS
-from .run import run_scene
+from .executor import Point, Serial, scene_key
 from .spec import scene_from_dict
 
 BOXES = dict(cube_box=[10.0, 10.0, 10.0], block_box=[35.0, 7.5, 7.5])
@@ -76,60 +74,70 @@ def _value(report, where):
     return where(report) if callable(where) else report["metrics"][where[0]][where[1]]
 
 
-def grid_scenes(quick=False, grid=None):
-    """[(group, kind, scene, knobs)] in run order: ``group`` (seed, cutoff, nu) and ``kind``
-    (cube or block) share one cache (network, tuning, relaxation); ``grid`` as in ``pareto_rows``."""
+def pareto_points(quick=False, grid=None):
+    """(grid, groups): the grid's settings (FULL / QUICK / BOXES, keys overridden by ``grid``)
+    and its scene runs as groups of ``executor.Point`` (one network, material and variant each,
+    so a group shares its tuning and relaxations; the serial executor also shares the network
+    between consecutive groups); a point's ``values`` are its kind, seed and knobs."""
     grid = {**BOXES, **(QUICK if quick else FULL), **(grid or {})}
-    out = []
-    for seed, cutoff, nu in itertools.product(grid["seeds"], grid["cutoffs"], grid["nus"]):
-        for kind in ("cube", "block"):
-            for variant, (solver, fmax), radius in itertools.product(grid["variants"], grid["solvers"],
-                                                                     grid["radii"] if kind == "cube" else [None]):
-                scene = _scene(kind, grid[f"{kind}_box"], seed, variant, cutoff, radius or 1.5, solver, fmax, nu)
-                out.append(((seed, cutoff, nu), kind, scene, [variant, cutoff, radius, solver, fmax, nu]))
-    return out
+    groups, index = [], 0
+    for seed, cutoff, nu, kind, variant in itertools.product(grid["seeds"], grid["cutoffs"], grid["nus"],
+                                                             ("cube", "block"), grid["variants"]):
+        group = []
+        for (solver, fmax), radius in itertools.product(grid["solvers"], grid["radii"] if kind == "cube" else [None]):
+            scene = _scene(kind, grid[f"{kind}_box"], seed, variant, cutoff, radius or 1.5, solver, fmax, nu)
+            values = dict(kind=kind, seed=seed, knobs=[variant, cutoff, radius, solver, fmax, nu])
+            group.append(Point(index, values, scene, scene_key(scene), scene.name))
+            index += 1
+        groups.append(group)
+    return grid, groups
 
 
 @one_blas_thread  # BLAS pinned to one thread around the numba work (ase_msm.base.threads)
-def pareto_rows(quick=False, logfile=None, grid=None, samples_file=None, on_report=None):
+def pareto_rows(quick=False, logfile=None, grid=None, samples_file=None, on_done=None, executor=None, done=None):
     """The grid's rows (``grid`` overrides keys of FULL / QUICK / BOXES): knobs, then
     ``<measure>``/``<measure>_sd`` and ``t_<kind>_<stage>`` (mean and spread over seeds),
     ``t_cube``, ``t_block``, ``t_total`` and ``front`` (the measures for which the row is
-    Pareto-optimal against its scene's time).  ``samples_file``: an open text file that gets
-    one JSON line per scene run as it finishes (``rows_from_samples`` reads them back);
-    ``on_report(report, sample)`` sees every scene's report and its sample as it finishes
-    (``sample`` None when the run failed: e.g. to write a database row, to print it)."""
-    radii = {**(QUICK if quick else FULL), **(grid or {})}["radii"]
-    samples, caches = [], {}
-    t0 = time.perf_counter()
-    scenes = grid_scenes(quick, grid)
-    groups = list(dict.fromkeys(group for group, _, _, _ in scenes))
-    for n, (group, kind, scene, knobs) in enumerate(scenes):
-        cache = caches.setdefault((group, kind), {})  # one network and material: no repeated build, tuning, relaxation
-        try:
-            report = run_scene(scene, cache=cache)
-        except ConvergenceError as error:  # the setting gets no row; the run goes on
+    Pareto-optimal against its scene's time).
+
+    Parameters
+    ----------
+    quick : bool
+        The small grid (QUICK) instead of FULL.
+    logfile : file-like, optional
+        One line per failed scene run.
+    grid : dict, optional
+        Keys of FULL / QUICK / BOXES to override (``seeds``, ``cutoffs``, ...).
+    samples_file : file-like, optional
+        Gets one JSON line per scene run as it finishes (``rows_from_samples`` reads them back).
+    on_done : callable, optional
+        ``on_done(point, report)`` for every scene run as it finishes (e.g. a database row);
+        ``report["sample"]`` is its sample.
+    executor : optional
+        ``executor.Serial()`` (default) or a ``cluster.DaskExecutor``.
+    done : dict, optional
+        {scene_key: sample} of runs already made (``--resume``): not run again, their samples used.
+    """
+    grid, groups = pareto_points(quick, grid)
+    done = done or {}
+    samples = [done[p.key] for group in groups for p in group if p.key in done]
+
+    def arrived(point, report):
+        if "failed" in report:  # the setting gets no row; the run goes on
             if logfile is not None:
-                logfile.write(f"pareto: {scene.name}: failed: {error}\n")
-            if on_report is not None:
-                on_report(dict(scene=scene.name, failed=str(error)), None)
-            continue
-        sample = _sample(report, kind, group[0], knobs)
-        if on_report is not None:
-            on_report(report, sample)
-        samples.append(sample)
-        if samples_file is not None:
-            samples_file.write(json.dumps(sample) + "\n")
-            samples_file.flush()
-        last_of_group = n + 1 == len(scenes) or scenes[n + 1][0] != group
-        if last_of_group:
-            caches = {}
-            if logfile is not None:
-                seed, cutoff, nu = group
-                logfile.write(f"pareto: {time.strftime('%H:%M:%S')} group {groups.index(group) + 1}/{len(groups)} "
-                              f"(seed {seed}, cutoff {cutoff}, nu {nu}) done, {time.perf_counter() - t0:.1f} s\n")
-                logfile.flush()
-    return rows_from_samples(samples, radii)
+                logfile.write(f"pareto: {point.scene.name}: failed: {report['failed']}\n")
+        else:
+            report["sample"] = _sample(report, point.values["kind"], point.values["seed"], point.values["knobs"])
+            samples.append(report["sample"])
+            if samples_file is not None:
+                samples_file.write(json.dumps(report["sample"]) + "\n")
+                samples_file.flush()
+        if on_done is not None:
+            on_done(point, report)
+
+    todo = [[p for p in group if p.key not in done] for group in groups]
+    (executor or Serial()).run([group for group in todo if group], arrived)
+    return rows_from_samples(samples, grid["radii"])
 
 
 def _sample(report, kind, seed, knobs):

@@ -144,9 +144,9 @@ def test_sweep_points_are_reported_as_they_finish():
     raw, scene = swept(cube(outputs=("kl_score",)), {"network.seed": [1, 2, 3]})
     raw["network"]["box"] = [3.0, 3.0, 3.0]
     scene = scene_from_dict(raw)
-    seen = []
-    results = run_sweep(raw, scene, on_result=lambda point, report, done, total: seen.append((point, done, total)))
-    assert seen == [({"network.seed": s}, i + 1, 3) for i, s in enumerate([1, 2, 3])] and len(results) == 3
+    seen = []  # on_done runs in this process as each point arrives (before run_sweep returns)
+    results = run_sweep(raw, scene, on_done=lambda point, report: seen.append((point.values, report["scene"])))
+    assert [values for values, _ in seen] == [{"network.seed": s} for s in (1, 2, 3)] and len(results) == 3
 
 
 def test_stars_mark_only_headline_fronts():
