@@ -60,6 +60,10 @@ def test_rows_hold_means_spreads_and_stage_times(tiny_rows, tmp_path):
         assert len(list(csv.DictReader(handle))) == 4
     plot_pareto(tiny_rows, tmp_path / "p.png")
     assert (tmp_path / "p.png").stat().st_size > 10_000
+    for suffix, magic in ((".svg", b"<?xml"), (".pdf", b"%PDF")):  # the format follows the suffix (not PNG bytes)
+        plot_pareto(tiny_rows, tmp_path / f"p{suffix}")
+        assert (tmp_path / f"p{suffix}").read_bytes().startswith(magic)
+    assert (tmp_path / "p.png").read_bytes().startswith(b"\x89PNG")
     with pytest.raises(FileExistsError):
         write_csv(tiny_rows, tmp_path / "p.csv")
 
