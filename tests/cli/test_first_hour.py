@@ -1,6 +1,7 @@
 """What a first hour meets: reports that rerun themselves, memory-aware refusals, networks and
 spring files from the command line, rows as they finish, meaningful stars."""
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -79,16 +80,23 @@ def test_peak_memory_grows_with_the_network_and_the_probe_radius():
 
 @pytest.mark.parametrize("sets", [[], ["outputs=['hardy_nodes']"]])
 def test_peak_memory_estimate_is_within_2x_of_the_measured_peak(tmp_path, sets):
+    """The plan's peak against the peak RSS of a run in a fresh process.  The scene runs twice
+    there and the peak is reset in between (Linux ``clear_refs``), so numba's compiling on a
+    cold cache (hundreds of MB of LLVM, as in a fresh CI clone) is not counted as the run's."""
     import subprocess
     import sys
 
+    if not os.access("/proc/self/clear_refs", os.W_OK):
+        pytest.skip("needs Linux's /proc/self/clear_refs to reset the peak RSS")
     code = ("import json, sys; from ase_msm.scenes.spec import load_scene; from ase_msm.scenes.run import run_scene; "
-            "from ase_msm.scenes.plan import peak_memory; from ase_msm.base.memory import peak_rss; "
-            "raw, s = load_scene(sys.argv[1], sys.argv[2:]); "
-            "e = peak_memory(s); run_scene(s, overwrite=True); print(json.dumps([e, peak_rss()]))")
-    for _ in range(2):  # the first run may compile kernels on a cold numba cache (LLVM's memory is not the run's)
-        out = subprocess.run([sys.executable, "-c", code, CUBE, "network.box=[8, 8, 8]", *sets], capture_output=True,
-                             text=True, cwd=tmp_path, check=True)
+            "from ase_msm.scenes.plan import peak_memory; "
+            "raw, s = load_scene(sys.argv[1], sys.argv[2:]); run_scene(s, overwrite=True); "
+            "open('/proc/self/clear_refs', 'w').write('5'); "
+            "e = peak_memory(s); run_scene(s, overwrite=True); "
+            "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0].split()[1]; "
+            "print(json.dumps([e, int(hwm) * 1024]))")
+    out = subprocess.run([sys.executable, "-c", code, CUBE, "network.box=[8, 8, 8]", *sets], capture_output=True,
+                         text=True, cwd=tmp_path, check=True)
     estimate, peak = json.loads(out.stdout.strip().splitlines()[-1])
     assert 0.5 < estimate / peak < 2.0
 
