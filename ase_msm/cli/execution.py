@@ -9,28 +9,17 @@ the ``on_done(point, report)`` of a command: one database row per point, in its 
 transaction, written as the point arrives (a failure's row holds its reason), a progress
 line, and the failed points named at the end.
 """
-import argparse
 import sys
 
+from .args import positive_int
 from .progress import Progress
-
-
-def worker_count(text: str) -> int:
-    """A number of workers: an integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text} must be >= 1")
-    return value
 
 
 def add_executor_options(parser):
     """``--workers`` / ``--scheduler``, ``--worker-memory``, ``--resume`` and ``--progress``."""
     group = parser.add_argument_group("execution (Dask: pip install 'ase_msm[distributed]')")
     where = group.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=worker_count, metavar="N",
+    where.add_argument("--workers", type=positive_int, metavar="N",
                        help="run the points on a Dask LocalCluster of N single-threaded worker processes")
     where.add_argument("--scheduler", metavar="ADDRESS", help="run the points on a running Dask cluster "
                        "(tcp://host:8786)")
