@@ -74,12 +74,17 @@ def network_file(text: str) -> str:
     return text
 
 
+def _integer(text: str, name: str = "") -> int:
+    """``text`` as an int; an argparse error naming it (and ``name``) otherwise."""
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{name}{' ' if name else ''}{text!r} is not an integer") from None
+
+
 def positive_int(text: str) -> int:
     """An integer >= 1 (counts: lattice nodes, rejections)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    value = _integer(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"{text} must be >= 1")
     return value
@@ -102,10 +107,7 @@ def strain(text: str) -> float:
 
 def seed(text: str) -> int:
     """A random seed: an integer in [0, 2^32)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"seed {text!r} is not an integer") from None
+    value = _integer(text, "seed")
     if not (0 <= value < 2**32):
         raise argparse.ArgumentTypeError(f"seed {text} must lie in [0, 2^32)")
     return value

@@ -94,3 +94,19 @@ class Stream:
             print(f"ase-msm {self.args.command}: {len(self.failed)} point(s) failed: "
                   + "; ".join(label for label, _ in self.failed), file=sys.stderr)
         return 1 if self.failed else 0
+
+
+def stream_sweep(args, raw, scene, write, source="<scene>", logfile=None, overwrite=False):
+    """A sweep through the executor ``args`` ask for, a database row per point as it arrives
+    (``write(point, report)``), the points already in ``--db`` skipped with ``--resume``;
+    ([(point values, report)] in grid order, exit code of the stream)."""
+    from ..scenes.sweep import run_sweep, sweep_grid
+
+    done = finished(args)
+    points = sweep_grid(raw, scene, source)
+    skipped = sum(p.key in done for p in points)
+    stream = Stream(args, len(points) - skipped, write)
+    with open_executor(args) as executor:
+        results = run_sweep(raw, scene, source, logfile, overwrite, executor=executor, on_done=stream, skip=done)
+    return results, stream.exit_code(skipped)
+

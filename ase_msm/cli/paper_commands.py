@@ -9,9 +9,9 @@ from ..scenes.executor import group_points, points_of
 from ..scenes.paper import BLOCK, CUTOFFS, block, cube, demo_scene, metric, swept
 from ..scenes.run import run_scene
 from ..scenes.spec import sweep_points
-from ..scenes.sweep import run_sweep, sweep_grid
+from ..scenes.sweep import sweep_grid
 from ..tuning.registry import PAPER_VARIANTS as VARIANTS
-from .execution import Stream, finished, open_executor
+from .execution import Stream, finished, open_executor, stream_sweep
 from .plots import VARIANT_METRICS, plot_sweep, plot_variants
 from .scene_commands import print_plan
 
@@ -154,16 +154,10 @@ def young_table(args):
     raw, scene = swept(block(args.seed, nu=args.nu, strain=args.strain, outputs=("young",)), sweep)
     if args.plan:
         return print_plan([sub for _, sub in sweep_points(raw, scene)], f" over {list(sweep)}")
-    done = finished(args)
-    points = sweep_grid(raw, scene)
-
     def write(point, report):
         _db_row(args, report, point.values["stiffness.variant"], args.seed, point.key)
 
-    stream = Stream(args, sum(p.key not in done for p in points), write)
-    with open_executor(args) as executor:
-        results = run_sweep(raw, scene, executor=executor, on_done=stream, skip=done)
-    code = stream.exit_code(sum(p.key in done for p in points))
+    results, code = stream_sweep(args, raw, scene, write)
     if not args.sweep:
         finished_runs = [r for _, r in results if "failed" not in r]
         if not finished_runs:

@@ -10,7 +10,7 @@ import sys
 
 from ..scenes.plan import describe, peak_memory, sweep_seconds, wall_seconds
 from .args import positive_float, seed
-from .execution import Stream, add_executor_options, finished, open_executor
+from .execution import Stream, add_executor_options, finished, open_executor, stream_sweep
 from .tables import scene_report
 
 
@@ -110,27 +110,19 @@ def _run_points(args, raw, scene, log, given):
     """A sweep: its points through the executor, a row each as it arrives, the reports in grid order
     (each holding ``input``, the command's ``given`` source and overrides)."""
     from ..scenes.spec import SceneError
-    from ..scenes.sweep import run_sweep, sweep_grid
 
     def write(point, report):
         report["input"] = given
         write_state(args.db, dict(report, variant=scene_of(raw, point.values, "stiffness.variant"),
                                   seed=scene_of(raw, point.values, "network.seed")), point.key)
 
-    done = finished(args)
-    points = sweep_grid(raw, scene, args.scene)
-    skipped = sum(p.key in done for p in points)
-    stream = Stream(args, len(points) - skipped, write)
     try:
-        with open_executor(args) as executor:
-            results = run_sweep(raw, scene, args.scene, log, args.overwrite, executor=executor, on_done=stream,
-                                skip=done)
+        results, streamed = stream_sweep(args, raw, scene, write, args.scene, log, args.overwrite)
     except (SceneError, FileExistsError) as error:
         args.command_parser.error(str(error))
     for _, report in results:
         report["input"] = given
-    code = _print_results(args, scene, results)
-    return max(code, stream.exit_code(skipped))
+    return max(_print_results(args, scene, results), streamed)
 
 
 def _print_results(args, scene, results):
