@@ -85,17 +85,42 @@ def compiles(n=40):
                 for pid, made, hits, misses in counts.values()))
 
 
-def pareto(quick):
-    """``ase-msm pareto`` serial and with --workers 2, one after the other, wall seconds."""
-    times = {}
+def pareto(quick, samples=None):
+    """``ase-msm pareto`` serial and with --workers 2, one after the other, wall seconds; with
+    ``samples`` (a path prefix) each run keeps its samples file, and the two are compared
+    sample by sample (the same numbers, the times aside)."""
+    times, files = {}, {}
     for label, extra in (("serial", []), ("--workers 2", ["--workers", "2"])):
+        if samples:
+            files[label] = f"{samples}{'-workers2' if extra else '-serial'}.jsonl"
+            extra = [*extra, "--samples", files[label]]
         before = load()
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "ase_msm.cli.main", "pareto", "--quiet", *(["--quick"] if quick else []),
-                        *extra], check=True)
+        subprocess.run([sys.executable, "-m", "ase_msm", "pareto", "--quiet", *(["--quick"] if quick else []),
+                        *extra], check=True, stdout=subprocess.DEVNULL)
         times[label] = time.perf_counter() - t0
         print(f"pareto{' --quick' if quick else ''} {label}: {times[label]:.1f} s wall ({before} -> {load()})")
     print(f"pareto speed-up with 2 workers: {times['serial'] / times['--workers 2']:.2f}x")
+    if samples:
+        same = _same_samples(*files.values())
+        print(f"samples {' and '.join(files.values())}: {same}")
+
+
+def _same_samples(a, b):
+    """Whether two samples files hold the same measures for the same points (times aside)."""
+    import json
+
+    def measures(path):
+        out = {}
+        for line in open(path):
+            sample = json.loads(line)
+            out[json.dumps([sample["kind"], sample["seed"], sample["knobs"]])] = sample["values"]
+        return out
+
+    x, y = measures(a), measures(b)
+    differ = [k for k in x if x[k] != y.get(k)]
+    return (f"{len(x)} points, the same measures to every digit" if x.keys() == y.keys() and not differ
+            else f"DIFFER: {len(differ)} of {len(x)} points, {len(x.keys() ^ y.keys())} missing on one side")
 
 
 def pareto_warm(quick, repeats=1):
@@ -149,6 +174,9 @@ def main(argv=None):
                                      formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     parser.add_argument("what", choices=["overhead", "compiles", "pareto", "pareto-warm", "rate", "all"])
     parser.add_argument("--quick", action="store_true", help="pareto: the QUICK grid (24 runs) instead of FULL (864)")
+    parser.add_argument("--samples", metavar="PREFIX",
+                        help="pareto: keep each run's samples file (PREFIX-serial.jsonl, PREFIX-workers2.jsonl) and "
+                             "compare them")
     args = parser.parse_args(argv)
     print(f"{os.cpu_count()} cores; {load()}; OMP {os.environ.get('OMP_NUM_THREADS')}, OPENBLAS "
           f"{os.environ.get('OPENBLAS_NUM_THREADS')} in this process; workers: 1 thread, numba/BLAS/OMP pinned to 1")
@@ -159,7 +187,7 @@ def main(argv=None):
     if args.what in ("rate", "all"):
         rate()
     if args.what in ("pareto", "all"):
-        pareto(args.quick)
+        pareto(args.quick, args.samples)
     if args.what in ("pareto-warm", "all"):
         pareto_warm(args.quick)
 

@@ -14,7 +14,7 @@ from ase_msm._moved import MOVED
 
 PACKAGE = pathlib.Path(__file__).resolve().parents[1] / "ase_msm"
 LAYERS = ("base", "model", "kernel", "static", "analysis", "tuning", "io", "scenes", "cli")
-TOP = ("__init__", "_moved")  # the public face: may import from every layer
+TOP = ("__init__", "__main__", "_moved")  # the public face and `python -m ase_msm`: may import from every layer
 
 
 def _modules():

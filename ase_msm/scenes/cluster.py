@@ -19,6 +19,7 @@ import tempfile
 
 from ..base.atomic import write_atomically
 from .outputs import OUTPUTS
+from .plan import cache_keys
 from .run import failed_report, run_group
 
 INSTALL = "pip install 'ase_msm[distributed]'  (dask and distributed)"
@@ -29,6 +30,19 @@ PINNED = {name: "1" for name in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBL
 # the worker's statistical profiler samples the task's thread every 10 ms (for the dashboard's
 # profile page): off, so that it takes neither the GIL nor CPU seconds from the scenes
 QUIET_WORKER = {"DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False"}
+
+
+def _spawn_environ():
+    """distributed's nanny sets ``MALLOC_TRIM_THRESHOLD_=65536`` in every worker it spawns
+    (``distributed.nanny.pre-spawn-environ``): glibc then gives memory back at once and stops
+    raising its mmap threshold, so each of a scene's array temporaries is a fresh mmap that
+    page-faults on first touch (9x the page faults, 1.3x the CPU of a cube scene, measured
+    in docs/distributed.md).  Our workers keep glibc's defaults; the thread pins stay."""
+    import dask
+
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    return dict(environ, **PINNED)
 
 
 class MissingDask(ImportError):
@@ -43,13 +57,29 @@ def _pin_threads():
     threadpool_limits(limits=1)
 
 
+# the worker's shared effects of the last network it ran (as ``executor.Serial`` keeps them between
+# consecutive groups): a network and what depends on it only, so a worker holds one network at a time
+_LAST = {"network": None, "cache": {}}
+
+
+def _worker_cache(scenes):
+    """The cache for a group on this worker: the last group's when it ran on the same network
+    (every shared effect's key contains the network's, so sharing changes no number), else a
+    fresh one that replaces it."""
+    key = cache_keys(scenes[0])["network"] if scenes else None
+    if key != _LAST["network"]:
+        _LAST["network"], _LAST["cache"] = key, {}
+    return _LAST["cache"]
+
+
 def run_group_remote(scenes, logged=True):
     """``run_group`` on a worker: threads pinned, files written into a temporary folder and
     returned as bytes ({path as the scene names it: bytes}, under ``report["payload"]``),
-    the log captured (``report["log"]``); the client writes both (``receive``)."""
+    the log captured (``report["log"]``); the client writes both (``receive``).  Consecutive
+    groups on one network share its effects (``_worker_cache``)."""
     _pin_threads()
     folder = tempfile.mkdtemp(prefix="ase_msm-")
-    cache, reports = {}, []
+    cache, reports = _worker_cache(scenes), []
     try:
         for i, scene in enumerate(scenes):
             tmp = os.path.join(folder, f"{i}_" + os.path.basename(scene.files.prefix or "scene"))
@@ -135,9 +165,12 @@ class DaskExecutor:
         if workers is not None:
             if not isinstance(workers, int) or workers < 1:
                 raise ValueError(f"workers={workers!r}: must be an integer >= 1")
-            self.cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                                    memory_limit=memory_limit, env=dict(PINNED, **QUIET_WORKER),
-                                                    dashboard_address=":0", silence_logs=40)
+            import dask
+
+            with dask.config.set({"distributed.nanny.pre-spawn-environ": _spawn_environ()}):
+                self.cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                                        memory_limit=memory_limit, env=dict(PINNED, **QUIET_WORKER),
+                                                        dashboard_address=":0", silence_logs=40)
             self.client = distributed.Client(self.cluster, set_as_default=False)
         else:
             try:
@@ -153,7 +186,13 @@ class DaskExecutor:
 
     def run(self, groups, on_done, logfile=None, overwrite=False, cache=None):
         """Each group as one task; ``on_done(point, report)`` for its points when it arrives.
-        ``cache`` is the serial executor's; workers keep a group's cache for that group."""
+        The groups are submitted network by network (first appearance first), so that a
+        worker's consecutive tasks share their network (``_worker_cache``); ``cache`` is the
+        serial executor's and is not used here."""
+        first = {}
+        for group in groups:
+            first.setdefault(cache_keys(group[0].scene)["network"], len(first))
+        groups = sorted(groups, key=lambda group: first[cache_keys(group[0].scene)["network"]])
         task = functools.partial(run_group_remote, logged=logfile is not None)
         for i, result in self._finished(task, [[p.scene for p in group] for group in groups]):
             self._arrived(groups[i], result, on_done, logfile, overwrite)

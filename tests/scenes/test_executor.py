@@ -206,3 +206,26 @@ def test_a_worker_over_its_memory_limit_is_a_named_failure(cluster, monkeypatch)
     outcome = []
     cluster.map(hog, [0], lambda item, result: outcome.append(cluster.failure(result)))
     assert len(outcome) == 1 and "over its memory limit (1GB per worker" in outcome[0]
+
+
+def test_a_worker_shares_a_network_between_consecutive_groups_and_keeps_glibc_defaults(tmp_path, cluster):
+    """Two tasks on one network on one worker: the second takes the network (and the variant's
+    stiffness) from the first, as the serial executor does; another network replaces it (one
+    network held per worker).  The workers' environment is pinned and has no
+    MALLOC_TRIM_THRESHOLD_ (distributed's default 65536 made each scene 1.2-1.3x slower)."""
+    from ase_msm.scenes.cluster import run_group_remote
+
+    raw, scene = load_scene(scene_file(tmp_path))
+    seed5, seed6 = ([p.scene] for p in sweep_grid(raw, scene)[::2])  # k const, seeds 5 and 6
+    worker = sorted(cluster.client.scheduler_info()["workers"])[0]
+
+    def cached(scenes):
+        report = cluster.client.submit(run_group_remote, scenes, False, workers=[worker], pure=False).result()[0]
+        return sorted(report["cached"])
+
+    cached(seed6)  # whatever the worker ran before: now seed 6 is its last network
+    assert cached(seed5) == []
+    assert cached(seed5) == ["network", "relax", "stiffness"]  # the same scene again: all it shares
+    assert "network" not in cached(seed6) and "network" not in cached(seed5)
+    environ = cluster.client.run(lambda: {k: os.environ.get(k) for k in ("MALLOC_TRIM_THRESHOLD_", "OMP_NUM_THREADS")})
+    assert all(e == {"MALLOC_TRIM_THRESHOLD_": None, "OMP_NUM_THREADS": "1"} for e in environ.values())
