@@ -18,7 +18,7 @@ import sys
 import time
 
 from ase_msm.scenes import scene_from_dict
-from ase_msm.scenes.cluster import DaskExecutor, run_group_remote
+from ase_msm.scenes.cluster import DaskExecutor
 from ase_msm.scenes.executor import Serial, points_of
 
 

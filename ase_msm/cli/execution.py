@@ -64,10 +64,11 @@ def finished(args):
 class Stream:
     """``on_done(point, report)`` of a command: a database row per point as it arrives
     (``write(point, report)`` for a finished one, ``results.write_failure`` for a failed
-    one), a progress line, and the failures kept for ``exit_code``."""
+    one), its table row printed (``show(point, report)``, the progress line cleared first),
+    a progress line, and the failures kept for ``exit_code``."""
 
-    def __init__(self, args, total, write=None, label=None):
-        self.args, self.write, self.failed = args, write, []
+    def __init__(self, args, total, write=None, label=None, show=None):
+        self.args, self.write, self.show, self.failed = args, write, show, []
         self.progress = Progress(total, label or args.command, quiet=args.quiet, force=args.progress)
 
     def __call__(self, point, report):
@@ -80,6 +81,10 @@ class Stream:
                 write_failure(db, point.label, report["failed"], point.key)
         elif db and self.write is not None:
             self.write(point, report)
+        if self.show is not None:
+            self.progress.clear()
+            self.show(point, report)
+            sys.stdout.flush()
         self.progress.advance(note=point.label + (" FAILED" if "failed" in report else ""))
 
     def exit_code(self, skipped=0):
@@ -96,16 +101,17 @@ class Stream:
         return 1 if self.failed else 0
 
 
-def stream_sweep(args, raw, scene, write, source="<scene>", logfile=None, overwrite=False):
+def stream_sweep(args, raw, scene, write, source="<scene>", logfile=None, overwrite=False, show=None):
     """A sweep through the executor ``args`` ask for, a database row per point as it arrives
-    (``write(point, report)``), the points already in ``--db`` skipped with ``--resume``;
-    ([(point values, report)] in grid order, exit code of the stream)."""
+    (``write(point, report)``) and its table row printed (``show(point, report)``), the points
+    already in ``--db`` skipped with ``--resume``; ([(point values, report)] in grid order,
+    exit code of the stream)."""
     from ..scenes.sweep import run_sweep, sweep_grid
 
     done = finished(args)
     points = sweep_grid(raw, scene, source)
     skipped = sum(p.key in done for p in points)
-    stream = Stream(args, len(points) - skipped, write)
+    stream = Stream(args, len(points) - skipped, write, show=show)
     with open_executor(args) as executor:
         results = run_sweep(raw, scene, source, logfile, overwrite, executor=executor, on_done=stream, skip=done)
     return results, stream.exit_code(skipped)

@@ -28,10 +28,10 @@ def _db_row(args, report, variant, seed, key=None):
         write_state(args.db, dict(report, variant=variant, seed=seed), key)
 
 
-def _run_points(args, items):
+def _run_points(args, items, show):
     """[(values, scene)] through the executor ``args`` ask for, grouped by network; a database
-    row per point as it arrives (``values``: its variant and seed); ({index: (values, report)}
-    of the points run, exit code)."""
+    row per point as it arrives (``values``: its variant and seed) and its table row printed
+    (``show(values, report)``); ({index: (values, report)} of the points run, exit code)."""
     points = points_of(items)
     done = finished(args)
     todo = [p for p in points if p.key not in done]
@@ -40,7 +40,7 @@ def _run_points(args, items):
     def write(point, report):
         _db_row(args, report, point.values["variant"], point.values["seed"], point.key)
 
-    stream = Stream(args, len(todo), write)
+    stream = Stream(args, len(todo), write, show=lambda point, report: show(point.values, report))
 
     def arrived(point, report):
         reports[point.index] = (point.values, report)
@@ -82,21 +82,20 @@ def cube_table(args):
     items = [(dict(rule=rule, variant=f"{rule} const", seed=seed),
               cube(seed, f"{rule} const", args.K, args.nu, args.strain, args.fmax,
                    outputs=("kl_score", "hardy_line", "strain_line"))) for rule in args.rules for seed in args.seeds]
-    reports, code = _run_points(args, items)
-    ordered = [reports[i] for i in sorted(reports)]
-    for rule in args.rules:
-        rows = []
-        for values, report in ordered:
-            if values["rule"] != rule or "failed" in report:
-                continue
-            rows.append([metric(report, path) for path, _ in CUBE_COLUMNS])
-            print(f"{rule:>4} {values['seed']:4d} " + " ".join(f"{v:8.4f}" for v in rows[-1])
+    rows = {rule: [] for rule in args.rules}
+
+    def show(values, report):
+        if "failed" not in report:
+            rows[values["rule"]].append([metric(report, path) for path, _ in CUBE_COLUMNS])
+            print(f"{values['rule']:>4} {values['seed']:4d} " + " ".join(f"{v:8.4f}" for v in rows[values["rule"]][-1])
                   + f" {report['times']['relax']:7.2f}")
-        if len(rows) > 1:
-            rows = np.array(rows)
-            print(f"{rule:>4} mean " + " ".join(f"{v:8.4f}" for v in rows.mean(0)))
-            print(f"{rule:>4}  std " + " ".join(f"{v:8.4f}" for v in rows.std(0, ddof=1)))
-    report = next((r for _, r in ordered if "failed" not in r), None)
+
+    reports, code = _run_points(args, items, show)
+    for rule, values in rows.items():
+        if len(values) > 1:
+            print(f"{rule:>4} mean " + " ".join(f"{v:8.4f}" for v in np.mean(values, 0)))
+            print(f"{rule:>4}  std " + " ".join(f"{v:8.4f}" for v in np.std(values, 0, ddof=1)))
+    report = next((r for _, r in reports.values() if "failed" not in r), None)
     if report is None:
         return code
     theory = metric(report, ("hardy_line", "theory"))
@@ -120,19 +119,20 @@ def variants_table(args):
     items = [(dict(seed=seed, variant=point.values["stiffness.variant"]), point.scene) for seed in args.seeds
              for point in sweep_grid(*swept(cube(seed, outputs=("kl_score", "hardy_line", "strain_line")),
                                             {"stiffness.variant": list(VARIANTS)}))]
-    reports, code = _run_points(args, items)
-    by_seed = []
-    for seed in args.seeds:
-        runs = {v["variant"]: r for v, r in (reports[i] for i in sorted(reports)) if v["seed"] == seed}
-        if any("failed" in r for r in runs.values()) or len(runs) < len(VARIANTS):
-            continue  # a failed (named on stderr) or resumed point: this seed gets no row
-        by_seed.append(runs)
-        for name, r in runs.items():
-            print(f"{name:>9} {seed:4d} {metric(r, ('kl_score', 'S_kL')):8.5f} "
+    runs = {seed: {} for seed in args.seeds}
+
+    def show(values, r):
+        if "failed" not in r:
+            runs[values["seed"]][values["variant"]] = r
+            print(f"{values['variant']:>9} {values['seed']:4d} {metric(r, ('kl_score', 'S_kL')):8.5f} "
                   + " ".join(f"{metric(r, m[0]):13.5f}" for m in VARIANT_METRICS)
                   + f" {_tuning_time(r):8.3f} {r['times']['relax']:9.2f}")
+
+    _, code = _run_points(args, items, show)
+    # a seed with a failed (named on stderr) or resumed point gets no mean
+    by_seed = [{name: runs[seed][name] for name in VARIANTS} for seed in args.seeds if len(runs[seed]) == len(VARIANTS)]
     if len(by_seed) > 1:
-        for name in by_seed[0]:
+        for name in VARIANTS:
             values = np.array([[metric(r[name], m[0]) for m in VARIANT_METRICS] for r in by_seed])
             print(f"{name:>9} mean {'':8} " + " ".join(f"{v:13.5f}" for v in values.mean(0)))
     print("paper: kL const Dt_eps 0.0023, Dr_sigma 0.4, Dt_sigma 0.17; ikL-tune Delta sigma 0.067")
@@ -157,34 +157,35 @@ def young_table(args):
     def write(point, report):
         _db_row(args, report, point.values["stiffness.variant"], args.seed, point.key)
 
-    results, code = stream_sweep(args, raw, scene, write)
-    if not args.sweep:
-        finished_runs = [r for _, r in results if "failed" not in r]
-        if not finished_runs:
-            return code
-        net = finished_runs[0]["network"]
-        print(f"Network({net['nodes']} nodes, {net['springs']} springs, {net['S']:.2f} springs per inner node)")
-        print(f"{'variant':>9} {'E Eq.24':>8} {'E/E_th':>7} {'F/A E/E_th':>10} {'t s':>6}")
-        for point, r in results:
-            if "failed" in r:
-                continue
-            y = r["metrics"]["young"]
-            print(f"{point['stiffness.variant']:>9} {y['E']:8.2f} {y['E_ratio']:7.4f} {y['E_plain_ratio']:10.4f} "
-                  f"{_tuning_time(r) + r['times']['relax']:6.2f}")
-        return code
     rows = []
-    print(f"{'cutoff':>6} {'<S>':>6} {'variant':>9} {'E/E_th':>7} {'F/A':>7} {'t s':>6}")
-    for point, r in results:
-        cutoff, name = point["network.cutoff"], point["stiffness.variant"]
+
+    def show(point, r):
+        name = point.values["stiffness.variant"]
+        if not args.sweep:
+            if "failed" not in r:
+                if not rows:
+                    net = r["network"]
+                    print(f"Network({net['nodes']} nodes, {net['springs']} springs, {net['S']:.2f} springs per inner "
+                          f"node)\n{'variant':>9} {'E Eq.24':>8} {'E/E_th':>7} {'F/A E/E_th':>10} {'t s':>6}")
+                y = r["metrics"]["young"]
+                rows.append(name)
+                print(f"{name:>9} {y['E']:8.2f} {y['E_ratio']:7.4f} {y['E_plain_ratio']:10.4f} "
+                      f"{_tuning_time(r) + r['times']['relax']:6.2f}")
+            return
+        cutoff = point.values["network.cutoff"]
         if "failed" in r:
             print(f"{cutoff:6.3f} {'':>6} {name:>9}  failed: {r['failed'][:90]}")
-            continue
+            return
         y, S = r["metrics"]["young"], r["network"]["S"]
         rows.append(dict(S=S, variant=name, ratio=y["E_ratio"]))
         print(f"{cutoff:6.3f} {S:6.2f} {name:>9} {y['E_ratio']:7.4f} {y['E_plain_ratio']:7.4f} "
               f"{_tuning_time(r) + r['times']['relax']:6.2f}" + ("" if r["relaxation"]["converged"] else
                                                                  "  not converged"))
-    if args.plot and rows:
+
+    if args.sweep:
+        print(f"{'cutoff':>6} {'<S>':>6} {'variant':>9} {'E/E_th':>7} {'F/A':>7} {'t s':>6}")
+    _, code = stream_sweep(args, raw, scene, write, show=show)
+    if args.sweep and args.plot and rows:
         plot_sweep(rows, args.plot, args.overwrite, title=f"Figure 14: block {' x '.join(f'{b:g}' for b in BLOCK)} Å, "
                    f"nu = {args.nu:g}, strain {args.strain:g} along x, seed {args.seed}")
         print(f"wrote {args.plot}")

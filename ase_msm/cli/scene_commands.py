@@ -116,18 +116,22 @@ def _run_points(args, raw, scene, log, given):
         write_state(args.db, dict(report, variant=scene_of(raw, point.values, "stiffness.variant"),
                                   seed=scene_of(raw, point.values, "network.seed")), point.key)
 
+    def show(point, report):
+        print(scene_report(report, point.values))
+
     try:
-        results, streamed = stream_sweep(args, raw, scene, write, args.scene, log, args.overwrite)
+        results, streamed = stream_sweep(args, raw, scene, write, args.scene, log, args.overwrite, show)
     except (SceneError, FileExistsError) as error:
         args.command_parser.error(str(error))
     for _, report in results:
         report["input"] = given
-    return max(_print_results(args, scene, results), streamed)
+    return max(_print_results(args, scene, results, shown=True), streamed)
 
 
-def _print_results(args, scene, results):
-    """The reports (and --json); 1 if a relaxation did not converge or a point failed."""
-    for point, report in results:
+def _print_results(args, scene, results, shown=False):
+    """The reports (unless ``shown`` as they arrived) and --json; 1 if a relaxation did not
+    converge or a point failed."""
+    for point, report in results if not shown else ():
         print(scene_report(report, point))
     if args.json:
         from ..base.atomic import write_atomically

@@ -81,3 +81,44 @@ def test_cold_cache_follows_the_index_files(tmp_path, monkeypatch):
     assert not compile_notice(stream=io.StringIO())
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "elsewhere"))  # numba caches only there then
     assert cold_cache()
+
+
+def test_table_rows_print_as_their_points_arrive(capsys, tmp_path, monkeypatch):
+    """``cube --seeds`` and ``run`` on a sweep: each point's row (a report for ``run``) is on
+    standard output before the next point starts, and every row once (none again at the end).
+    (``--quiet`` would print none: it keeps standard output for errors.)"""
+    import sys
+
+    import ase_msm.scenes.executor as executor
+    from ase_msm.cli import main
+    from ase_msm.cli import paper_commands as paper
+    from ase_msm.scenes import scene_from_dict
+
+    monkeypatch.chdir(tmp_path)
+    original, run_group = paper.cube, executor.run_group
+
+    def cube(*args, **kwargs):  # the paper cube on a 5^3 box: the same code path, faster
+        scene = original(*args, **kwargs)
+        scene.network.box = [5.0] * 3
+        return scene
+
+    def rows_so_far(scenes, *args, **kwargs):
+        printed = sys.stdout.getvalue().splitlines()
+        seen.append((sum(line.startswith(("   k ", "  kL ")) for line in printed),
+                     sum(line.startswith("== ") for line in printed)))
+        return run_group(scenes, *args, **kwargs)
+
+    monkeypatch.setattr(paper, "cube", cube)
+    monkeypatch.setattr(executor, "run_group", rows_so_far)
+    seen = []
+    assert main(["cube", "--rules", "k", "kL", "--seeds", "1", "2"]) == 0
+    table = capsys.readouterr().out.splitlines()
+    assert [rows for rows, _ in seen] == [0, 1, 2, 3]
+    assert sum(line.startswith(("   k ", "  kL ")) for line in table) == 8  # 4 rows, then mean and std per rule
+    seen = []
+    scene = scene_from_dict(dict(name="small", outputs=["bulk_stress"], network=dict(box=[4.0] * 3, seed=5),
+                                 sweep={"network.seed": [5, 6, 7]}))
+    (tmp_path / "s.toml").write_text(scene.to_toml())
+    assert main(["run", "s.toml"]) == 0
+    assert [reports for _, reports in seen] == [0, 1, 2]
+    assert sum(line.startswith("== ") for line in capsys.readouterr().out.splitlines()) == 3
