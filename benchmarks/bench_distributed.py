@@ -4,6 +4,7 @@
   python benchmarks/bench_distributed.py compiles   # numba entry points made once per worker, not per task
   python benchmarks/bench_distributed.py pareto     # the Pareto grid serial against --workers 2 (--quick: QUICK)
   python benchmarks/bench_distributed.py pareto-warm # the same, the cluster started and warmed first
+  python benchmarks/bench_distributed.py pareto-workers --samples S.jsonl  # on 2 workers only: wall against the scenes' CPU
   python benchmarks/bench_distributed.py rate       # 10,000 tiny tasks: the scheduler's rate
   python benchmarks/bench_distributed.py all
 
@@ -147,6 +148,30 @@ def pareto_warm(quick, repeats=1):
                   f"({before} -> {load()})")
 
 
+def pareto_workers(quick, samples=None):
+    """The grid on 2 workers only (the cluster's start included): wall seconds against the
+    CPU seconds its scenes computed (not those a cache supplied), which is what running the
+    same scenes one after another costs; the samples file for docs/pareto.md."""
+    import json
+
+    from ase_msm.scenes.pareto import pareto_rows
+
+    cpu, out = [], open(samples, "w") if samples else None
+    before, t0 = load(), time.perf_counter()
+
+    def arrived(point, report):
+        cpu.append(sum(v for k, v in report.get("cpu_times", {}).items() if k != "total"))
+        if out is not None and "sample" in report:
+            out.write(json.dumps(report["sample"]) + "\n")
+            out.flush()
+
+    with DaskExecutor(workers=2) as dask:
+        pareto_rows(quick=quick, executor=dask, on_done=arrived)
+    wall = time.perf_counter() - t0
+    print(f"pareto{' --quick' if quick else ''} on 2 workers: {len(cpu)} scene runs, {wall:.1f} s wall, the scenes "
+          f"{sum(cpu):.1f} CPU s: {sum(cpu) / wall:.2f}x the serial time of the same scenes ({before} -> {load()})")
+
+
 def _noop(i):
     return i
 
@@ -172,11 +197,12 @@ def rate(n=10_000):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
-    parser.add_argument("what", choices=["overhead", "compiles", "pareto", "pareto-warm", "rate", "all"])
+    parser.add_argument("what", choices=["overhead", "compiles", "pareto", "pareto-warm", "pareto-workers", "rate",
+                                             "all"])
     parser.add_argument("--quick", action="store_true", help="pareto: the QUICK grid (24 runs) instead of FULL (864)")
     parser.add_argument("--samples", metavar="PREFIX",
                         help="pareto: keep each run's samples file (PREFIX-serial.jsonl, PREFIX-workers2.jsonl) and "
-                             "compare them")
+                             "compare them; pareto-workers: the samples file to write")
     args = parser.parse_args(argv)
     print(f"{os.cpu_count()} cores; {load()}; OMP {os.environ.get('OMP_NUM_THREADS')}, OPENBLAS "
           f"{os.environ.get('OPENBLAS_NUM_THREADS')} in this process; workers: 1 thread, numba/BLAS/OMP pinned to 1")
@@ -190,6 +216,8 @@ def main(argv=None):
         pareto(args.quick, args.samples)
     if args.what in ("pareto-warm", "all"):
         pareto_warm(args.quick)
+    if args.what == "pareto-workers":
+        pareto_workers(args.quick, args.samples)
 
 
 if __name__ == "__main__":

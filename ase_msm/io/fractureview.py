@@ -7,14 +7,16 @@
   springs that broke), which ``ase gui`` colours (View > Colors > By damage); frames go
   through ``base.atomic.write_frames``.
 - ``write_broken_vtp``: every spring as a VTK line with ``break_order`` (0, 1, ... in break
-  order; -1 intact) and ``broken`` (0 / 1) as cell data, through ``springexport.write_vtp``.
+  order; -1 intact) and ``broken`` (0 / 1) as cell data, through ``springexport.write_vtp``;
+  ``write_broken_lammps`` the same as a LAMMPS data file and a dump local of the two values
+  (OVITO: load the data file, then the dump with Load trajectory; docs/viewing.md).
 All files are written atomically, never over an existing one unless ``overwrite``.
 """
 import numpy as np
 
 from ..base.atomic import PathLike, write_atomically
 from ..kernel.calculator import MSMCalculator
-from .springexport import write_vtp
+from .springexport import write_lammps_bond_values, write_lammps_data, write_vtp
 from .springview import result_frame
 
 
@@ -83,11 +85,24 @@ def damage_frame(atoms, damage_n):
     return result_frame(atoms, {"damage_n": np.asarray(damage_n, float)})
 
 
-def write_broken_vtp(path: PathLike, atoms, springs, broken_p, overwrite=False) -> str:
-    """Every spring of ``springs`` at ``atoms``' positions with its break order (module docstring)."""
+def _broken_frame(atoms, springs, broken_p):
+    """A frame of every spring of ``springs`` at ``atoms``' positions and its per-spring values."""
     frame = atoms.copy()
     frame.set_constraint()
     frame.calc = MSMCalculator(springs, D=0.0)
     order_p = break_order_p(len(springs), broken_p)
-    return write_vtp(path, frame, {"break_order_p": order_p, "broken_p": (order_p >= 0).astype(np.int64)},
-                     overwrite=overwrite)
+    return frame, {"break_order_p": order_p, "broken_p": (order_p >= 0).astype(np.int64)}
+
+
+def write_broken_vtp(path: PathLike, atoms, springs, broken_p, overwrite=False) -> str:
+    """Every spring of ``springs`` at ``atoms``' positions with its break order (module docstring)."""
+    frame, values = _broken_frame(atoms, springs, broken_p)
+    return write_vtp(path, frame, values, overwrite=overwrite)
+
+
+def write_broken_lammps(data_path: PathLike, dump_path: PathLike, atoms, springs, broken_p, overwrite=False):
+    """The same springs and values as a LAMMPS data file and a dump local file (columns
+    ``break_order``, ``broken``); (data path, dump path)."""
+    frame, values = _broken_frame(atoms, springs, broken_p)
+    return (write_lammps_data(data_path, frame, overwrite=overwrite),
+            write_lammps_bond_values(dump_path, frame, values, overwrite=overwrite))

@@ -69,6 +69,10 @@ class ActiveSprings(SpringArrays):
         """The table indices of the active springs, in slot order (a view)."""
         return self.table_p[:self.n_active]
 
+    def table_index(self, slot) -> int:
+        """The table index of the spring in slot ``slot``."""
+        return int(self.table_p[slot])
+
     def active_mask(self) -> np.ndarray:
         """True for the table's springs still active (table order)."""
         return self.slot_p >= 0

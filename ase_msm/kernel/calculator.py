@@ -286,11 +286,12 @@ class MSMCalculator(Calculator):
         last.check_finite()
         if last.n_collapsed:
             L_p = last.L_p
-            p = int(np.argmin(L_p / self.arrays.L0_p))
+            slot = int(np.argmin(L_p / self.arrays.L0_p))  # the kernel's order; the message names the table's
+            p = self.arrays.table_index(slot)
             raise SpringCollapseError(
-                f"spring {p} (nodes {tuple(self.springs.pairs_p2[p].tolist())}) has collapsed: length {L_p[p]:.3g} Å "
-                f"against a rest length of {self.arrays.L0_p[p]:.3g} Å (ratio {L_p[p] / self.arrays.L0_p[p]:.3g}, below "
-                f"min_length_ratio={self.min_length_ratio:g})")
+                f"spring {p} (nodes {tuple(self.springs.pairs_p2[p].tolist())}) has collapsed: length {L_p[slot]:.3g} Å "
+                f"against a rest length of {self.arrays.L0_p[slot]:.3g} Å (ratio {L_p[slot] / self.arrays.L0_p[slot]:.3g}, "
+                f"below min_length_ratio={self.min_length_ratio:g})")
         self._pass = last
         return last
 

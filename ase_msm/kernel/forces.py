@@ -94,6 +94,10 @@ class SpringArrays:
         kl2_sum_n = self.kl2_sum_n if self.D != 0.0 else self.inv_degree_n
         return self.a_p, self.b_p, self.k_p, self.L0_p, self.inv_L0_p, self.D, self.inv_degree_n, kl2_sum_n
 
+    def table_index(self, slot) -> int:
+        """The table index of the spring in kernel slot ``slot`` (the same for an intact table)."""
+        return int(slot)
+
     def spring_vectors(self, positions_n3, cell=None):
         """The spring vectors at ``positions_n3`` (``cell``: a periodic table's cell)."""
         shifts = self.shift_p3 if self.periodic else None

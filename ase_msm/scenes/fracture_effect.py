@@ -64,7 +64,7 @@ def _shape(ctx, run, result, table, depth):
 def fracture_test(ctx):
     """Run the test, write its files, return its metrics (module docstring)."""
     spec = ctx.scene.fracture
-    csv_path, json_path, crack_png, load_png, damage_path, vtp_path = ctx.paths["fracture"]
+    csv_path, json_path, crack_png, load_png, damage_path, vtp_path, data_path, dump_path = ctx.paths["fracture"]
     atoms, table, loading, depth = _specimen(ctx)
     try:
         strengths = Strengths.draw(table, spec.strength, spec.distribution, spec.width, spec.modulus, spec.seed,
@@ -111,7 +111,8 @@ def fracture_test(ctx):
                                  xlabel, title, ctx.overwrite)
     write_frames(damage_path, frames, "extxyz", ctx.overwrite)
     fractureview.write_broken_vtp(vtp_path, run.atoms, table, result.broken_p, ctx.overwrite)
-    metrics.update(files=[csv_path, json_path, crack_png, load_png, damage_path, vtp_path], frames=len(frames),
+    fractureview.write_broken_lammps(data_path, dump_path, run.atoms, table, result.broken_p, ctx.overwrite)
+    metrics.update(files=list(ctx.paths["fracture"]), frames=len(frames),
                    history={k: v.tolist() for k, v in arrays.items()}, control_curve=result.control.tolist(),
                    load_curve=result.load.tolist(), threshold_p=strengths.threshold_p.tolist())
     return metrics

@@ -118,9 +118,11 @@ OUTPUTS = {o.name: o for o in (
     Output("trajectory", "the scaled and relaxed frames as an ASE trajectory", ("trajectory",),
            lambda ctx: ctx.values["trajectory"], files=(".traj",), keeps_scaled_frame=True),
     Output("fracture", "a quasi-static fracture test ([fracture]): peak load, work, breaks, status, anisotropy, "
-           "kink angle; the break history (CSV, JSON), crack and load PNGs, damage frames, broken springs (VTK)",
+           "kink angle; the break history (CSV, JSON), crack and load PNGs, damage frames, broken springs (VTK; "
+           "LAMMPS data + dump for OVITO)",
            ("fracture",), lambda ctx: ctx.values["fracture"], own_load=True,
-           files=("_breaks.csv", "_breaks.json", "_crack.png", "_load.png", "_damage.extxyz", "_broken.vtp")),
+           files=("_breaks.csv", "_breaks.json", "_crack.png", "_load.png", "_damage.extxyz", "_broken.vtp",
+                  "_broken.data", "_broken.dump")),
     Output("elastic", "the 6 x 6 elastic tensor of the periodic network, affine and relaxed, and its moduli",
            ("elastic",), lambda ctx: ctx.values["elastic"], unloaded=True, periodic=True),
 )}

@@ -67,3 +67,20 @@ def test_removal_is_checked_and_the_calculator_follows(block):
         atoms.calc.set(D=0.1)
     with pytest.raises(ValueError, match="free .non-periodic. tables only"):
         ActiveSprings(random_network(box=(4.0, 4.0, 4.0), pbc=True).springs, 0.0)
+
+
+def test_a_collapse_after_removals_names_the_table_spring(block):
+    """Removing spring 0 moves the last spring into slot 0: a collapse of that spring is named
+    by its table index and nodes, not by its slot."""
+    from ase_msm.kernel.calculator import SpringCollapseError
+
+    net, springs, _ = block
+    atoms = net.make_atoms(constrained=False)
+    atoms.calc = BreakingCalculator(springs, D=0.0, min_length_ratio=0.01)
+    atoms.calc.remove_springs([0])
+    last = len(springs) - 1
+    assert atoms.calc.arrays.table_index(0) == last
+    a, b = springs.pairs_p2[last]
+    atoms.positions[b] = atoms.positions[a] + 1e-3 * (atoms.positions[b] - atoms.positions[a])
+    with pytest.raises(SpringCollapseError, match=rf"spring {last} \(nodes \({a}, {b}\)\) has collapsed"):
+        atoms.get_forces()

@@ -52,6 +52,16 @@ def test_the_fracture_output_writes_its_files_and_row(tmp_path, monkeypatch):
     assert len(frames) == m["frames"] and np.isclose(frames[-1].arrays["damage"].max(), max(
         f.arrays["damage"].max() for f in frames))
     assert "break_order" in open("bar_broken.vtp").read()
+    # OVITO's pair: the data file's bonds are the table's springs, the dump's rows their break order
+    data = read("bar_broken.data", format="lammps-data", atom_style="bond")
+    assert len(data) == len(frames[-1])
+    lines = open("bar_broken.dump").read().splitlines()
+    assert lines[lines.index("ITEM: NUMBER OF BONDS") + 1] == str(m["springs"])
+    header = lines.index("ITEM: BONDS index btype batom1 batom2 break_order broken")
+    dump = np.loadtxt(lines[header + 1:])
+    order, broken = dump[:, 4], dump[:, 5]
+    assert len(dump) == m["springs"] and broken.sum() == len(rows) == (order >= 0).sum()
+    assert sorted(order[order >= 0].astype(int).tolist()) == list(range(len(rows)))
     with pytest.raises(FileExistsError, match="bar_breaks.csv exists"):
         run_scene(scene)  # nothing is overwritten unasked, and the check comes before the work
 
