@@ -17,6 +17,8 @@ import time
 
 import numpy as np
 
+FIGURE2 = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "examples", "scenes", "figure2.toml")
+
 from ase_msm.analysis.fracture.cracks import (
     anisotropy,
     burst_exponent,
@@ -99,19 +101,42 @@ def _bar(kind, size, seed, nu, angle, width=0.5, value=0.01):
 
 
 def figure2(args):
-    rows = []
+    """The figure2 scene (examples/scenes/figure2.toml) per nu, network kind and seed (the random
+    network's and the strengths'), the lattice turned by ``--lattice-angle`` against the load."""
+    import tempfile
+
+    from ase_msm.scenes import load_scene, run_scene
+
+    rows, folder = [], tempfile.mkdtemp(prefix="figure2-")
+    lx, ly, lz = args.size
+    print(f"lattice turned {args.lattice_angle} degrees about z; notch {args.angle} degrees; box {args.size}")
     print("| network | nu | seed | springs | breaks | status | peak (eV/Å) | A directions | A local normals | plane normal to axis (deg) | "
           "kink (deg) | MTS (deg) | CPU s |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for nu in args.nu:
         for kind in ("lattice", "random"):
-            for seed in range(args.seeds):
-                r = _bar(kind, args.size, seed, nu, args.angle)
+            for seed in range(1, args.seeds + 1):
+                _, scene = load_scene(FIGURE2, ["sweep={}", f"network.kind='{kind}'", f"material.nu={nu}",
+                                                f"network.seed={seed}", f"fracture.seed={seed}",
+                                                f"network.angle={args.lattice_angle}", f"fracture.notch_angle={args.angle}",
+                                                f"network.box=[{lx}, {ly}, {lz}]",
+                                                f"network.shape=[{int(2 * lx)}, {int(2 * ly)}, {int(2 * lz)}]",
+                                                f"files.prefix='{folder}/{kind}_{nu}_{seed}'", "fracture.frames=0"])
+                t0 = time.process_time()
+                m = run_scene(scene, overwrite=True)["metrics"]["fracture"]
+                r = dict(kind=kind, nu=nu, seed=seed, cpu=time.process_time() - t0,
+                         **{k: v for k, v in m.items() if not isinstance(v, (list, dict))})
                 rows.append(r)
-                print(f"| {kind} | {nu} | {seed} | {r['springs']} | {r['breaks']} | {r['status']} | {r['peak']:.3f} | "
+                print(f"| {kind} | {nu} | {seed} | {r['springs']} | {r['breaks']} | {r['status']} | {r['peak_load']:.3f} | "
                       f"{r['anisotropy']:.3f} +- {r['anisotropy_error']:.3f} | "
                       f"{r['normal_anisotropy']:.3f} +- {r['normal_anisotropy_error']:.3f} | {r['normal_angle']:.1f} | "
-                      f"{r['kink']:.1f} | {r['mts']:.1f} | {r['cpu']:.0f} |", flush=True)
+                      f"{r['kink_angle']:.1f} | {r['mts_kink_angle']:.1f} | {r['cpu']:.0f} |", flush=True)
+    for kind in ("lattice", "random"):
+        mine = [r for r in rows if r["kind"] == kind]
+        for key in ("anisotropy", "normal_anisotropy", "kink_angle"):
+            values = np.array([r[key] for r in mine], float)
+            print(f"{kind}: {key} mean {np.nanmean(values):.3f} +- {np.nanstd(values, ddof=1) / np.sqrt(len(values)):.3f} "
+                  f"(standard error over {len(values)} runs)")
     return rows
 
 
@@ -146,6 +171,8 @@ def main():
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--nu", type=float, nargs="+", default=[0.25, -0.5])
     parser.add_argument("--angle", type=float, default=30.0, help="notch angle from the mode I orientation (deg)")
+    parser.add_argument("--lattice-angle", type=float, default=22.5,
+                        help="figure2: the lattice turned about z against the load (deg; the axes of the measures too)")
     parser.add_argument("--size", type=float, nargs=3, default=[8.0, 4.0, 2.0])
     parser.add_argument("--scales", type=float, nargs="+", default=[4.0, 5.0, 6.0])
     parser.add_argument("--json", help="also write the numbers to this file (not over an existing one)")

@@ -355,12 +355,16 @@ def random_network(box=(10.0, 10.0, 10.0), min_dist: float = 0.46, cutoff: float
     return Network(positions, springs, box, cutoff)
 
 
-def cubic_lattice_network(shape=(10, 10, 10), spacing: float = 1.0, pbc: bool = False) -> Network:
+def cubic_lattice_network(shape=(10, 10, 10), spacing: float = 1.0, pbc: bool = False,
+                          angle: float = 0.0) -> Network:
     """A simple cubic lattice with nearest and next-nearest neighbour springs (18 per inner node).
 
     Node (i, j, k) sits at ((i, j, k) + 0.5) * spacing, so the box (shape * spacing) is
     the union of the nodes' Voronoi cells.  cutoff = 1.5 * spacing.  ``pbc=True``: the box
     is periodic, springs cross it and every node has 18 (needs shape >= 4 along every axis).
+    ``angle`` (degrees): the lattice turned about z through the box's centre and cut to the
+    box (the nodes whose x and y lie in it; a free box only), so that its axes and the box's
+    differ (``rotated_lattice_directions`` gives them).
 
     Parameters
     ----------
@@ -370,6 +374,8 @@ def cubic_lattice_network(shape=(10, 10, 10), spacing: float = 1.0, pbc: bool = 
         Lattice spacing, Å (> 0).
     pbc : bool
         A periodic box.
+    angle : float
+        Rotation of the lattice about z, degrees (0: aligned with the box).
 
     Returns
     -------
@@ -379,7 +385,8 @@ def cubic_lattice_network(shape=(10, 10, 10), spacing: float = 1.0, pbc: bool = 
     Raises
     ------
     ValueError
-        For a bad shape or spacing, or a periodic lattice under 4 nodes along an axis.
+        For a bad shape, spacing or angle, a periodic lattice under 4 nodes along an axis, or
+        a rotated periodic one.
     """
     shape = np.asarray(shape, dtype=np.int64).reshape(-1)
     if shape.shape != (3,) or np.any(shape < 1):
@@ -387,11 +394,33 @@ def cubic_lattice_network(shape=(10, 10, 10), spacing: float = 1.0, pbc: bool = 
     spacing = float(spacing)
     if not (np.isfinite(spacing) and spacing > 0):
         raise ValueError(f"spacing={plain(spacing)} must be a finite positive number")
-    grid = np.stack(np.meshgrid(*[np.arange(s) for s in shape], indexing="ij"), axis=-1).reshape(-1, 3)
-    positions = (grid + 0.5) * spacing
+    angle = float(angle)
+    if not np.isfinite(angle):
+        raise ValueError(f"angle={plain(angle)} must be a finite number of degrees")
+    if pbc and angle != 0.0:
+        raise ValueError(f"angle={plain(angle)}: a rotated lattice does not tile its box; it is free only (pbc=False)")
     box = shape * spacing
     cutoff = 1.5 * spacing
     if pbc and np.any(shape < 4):
         raise ValueError(f"shape={tuple(shape.tolist())}: a periodic lattice needs at least 4 nodes along every axis "
                          "(cutoff 1.5 * spacing below half the box)")
+    if angle == 0.0:
+        grid = np.stack(np.meshgrid(*[np.arange(s) for s in shape], indexing="ij"), axis=-1).reshape(-1, 3)
+        positions = (grid + 0.5) * spacing
+    else:  # a square of lattice rows covering the box at any angle, turned, then cut to the box
+        reach = int(np.ceil(0.5 * np.hypot(box[0], box[1]) / spacing)) + 1
+        i = np.arange(-reach, reach)
+        grid = np.stack(np.meshgrid(i, i, np.arange(shape[2]), indexing="ij"), axis=-1).reshape(-1, 3)
+        local = (grid + 0.5) * spacing
+        c, s_ = np.cos(np.radians(angle)), np.sin(np.radians(angle))
+        positions = np.column_stack([0.5 * box[0] + c * local[:, 0] - s_ * local[:, 1],
+                                     0.5 * box[1] + s_ * local[:, 0] + c * local[:, 1], local[:, 2]])
+        inside = np.all((positions[:, :2] >= 0.0) & (positions[:, :2] < box[:2]), axis=1)
+        positions = positions[inside]
     return Network(positions, springs_within(positions, cutoff, box if pbc else None), box, cutoff)
+
+
+def rotated_lattice_directions(directions_d3, angle: float) -> np.ndarray:
+    """Directions (rows, as of ``cubic_lattice_network``'s springs) turned by ``angle`` degrees about z."""
+    c, s = np.cos(np.radians(angle)), np.sin(np.radians(angle))
+    return np.asarray(directions_d3, float) @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])

@@ -79,7 +79,7 @@ def build_network(spec):
     becomes a SceneError naming the [network] section."""
     try:
         if spec.kind == "lattice":
-            return cubic_lattice_network(spec.shape, spec.spacing, pbc=spec.pbc)
+            return cubic_lattice_network(spec.shape, spec.spacing, pbc=spec.pbc, angle=spec.angle)
         if spec.kind == "file":
             return Network.load(spec.path)
         return random_network(spec.box, spec.min_dist, spec.cutoff, spec.seed, spec.max_rejections, pbc=spec.pbc)

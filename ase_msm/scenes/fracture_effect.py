@@ -13,6 +13,7 @@ import json
 import numpy as np
 
 from ..analysis.fracture.cracks import (
+    LATTICE_DIRECTIONS,
     anisotropy,
     crack_normal,
     kink_angle,
@@ -24,6 +25,7 @@ from ..analysis.fracture.history import KINDS, HistoryFile, history_arrays
 from ..analysis.fracture.specimens import notched_bar
 from ..base.atomic import write_atomically, write_frames
 from ..io import fractureview
+from ..model.network import rotated_lattice_directions
 from ..model.strengths import Strengths
 from .spec import SceneError
 
@@ -46,12 +48,13 @@ def _shape(ctx, run, result, table, depth):
         return out
     pairs = table.pairs_p2[broken]
     mid = 0.5 * (run.reference_n3[pairs[:, 0]] + run.reference_n3[pairs[:, 1]])
-    u = np.array([[r["ux"], r["uy"], r["uz"]] for r in result.rows if r["kind"] == "break"])
-    out["anisotropy"], out["anisotropy_error"] = anisotropy(u)
+    u = run.reference_n3[pairs[:, 1]] - run.reference_n3[pairs[:, 0]]  # at rest: which springs broke, not how they turned
+    axes = rotated_lattice_directions(LATTICE_DIRECTIONS, ctx.scene.network.angle)  # the lattice's frame
+    out["anisotropy"], out["anisotropy_error"] = anisotropy(u, axes=axes)
     normals = local_normals(mid, 2.0 * float(np.mean(table.rest_length_p)))
     if len(normals):
-        out["normal_anisotropy"], out["normal_anisotropy_error"] = anisotropy(normals)
-    out["normal_angle"] = crack_normal(mid)[1]
+        out["normal_anisotropy"], out["normal_anisotropy_error"] = anisotropy(normals, axes=axes)
+    out["normal_angle"] = crack_normal(mid, axes)[1]
     if depth > 0:
         t = np.array([np.sin(np.radians(spec.notch_angle)), np.cos(np.radians(spec.notch_angle))])
         tip = np.array([0.5 * float(network.box[0]), 0.0]) + depth * t

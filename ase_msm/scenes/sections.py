@@ -19,6 +19,7 @@ class NetworkSpec:
     spacing: float = 1.0
     path: str = ""
     pbc: bool = False  # random or lattice: a periodic network (every node inner; outputs kl_score, elastic)
+    angle: float = 0.0  # lattice: turned about z (degrees); the fracture measures' lattice axes turn with it (any kind)
 
 
 @dataclass

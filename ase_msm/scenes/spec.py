@@ -174,6 +174,9 @@ def _check_scene(scene, source):
               "= true, or network.kind = 'file' with a periodic network file (random_network(..., pbc=True).save)")
     if scene.network.pbc and scene.network.kind == "file":
         _fail(source, "network.pbc", True, "applies to random and lattice networks; a file is periodic or not as saved")
+    if scene.network.pbc and scene.network.angle != 0.0 and scene.network.kind == "lattice":
+        _fail(source, "network.angle", scene.network.angle, "a rotated lattice does not tile its box: it is free only "
+              "(network.pbc = false)")
     if scene.network.pbc and loaded(scene):
         _fail(source, "network.pbc", True, f"outputs {loaded(scene)} load the body at its borders; a periodic network "
               f"has none (it takes {', '.join(UNLOADED)})")

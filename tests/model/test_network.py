@@ -56,6 +56,25 @@ def test_lattice_has_18_springs_per_inner_node(lattice):
     assert lattice.inner.sum() == 4**3 - 0  # nodes at least 1.5 spacings from every face
 
 
+def test_a_rotated_lattice_fills_its_box_with_springs_along_its_turned_axes():
+    """22.5 degrees about z: the nodes lie in the box at the lattice's density, every spring is a
+    nearest or next-nearest one along the turned axes (none along the box's x), 18 per inner node."""
+    from ase_msm.analysis.fracture.cracks import LATTICE_DIRECTIONS
+    from ase_msm.model.network import rotated_lattice_directions
+
+    straight = cubic_lattice_network((20, 10, 4), spacing=0.5)
+    turned = cubic_lattice_network((20, 10, 4), spacing=0.5, angle=22.5)
+    assert np.all((turned.positions >= 0) & (turned.positions < turned.box)) and np.allclose(turned.box, straight.box)
+    assert abs(len(turned) - len(straight)) < 0.05 * len(straight) and turned.springs_per_inner_node == 18.0
+    d = turned.positions[turned.springs.pairs_p2[:, 1]] - turned.positions[turned.springs.pairs_p2[:, 0]]
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    np.testing.assert_allclose(np.abs(d @ rotated_lattice_directions(LATTICE_DIRECTIONS, 22.5).T).max(axis=1), 1.0)
+    assert np.abs(d @ LATTICE_DIRECTIONS.T).max(axis=1).min() < 0.93  # not the box's axes (cos 22.5 = 0.924)
+    assert set(np.round(turned.springs.rest_length_p / 0.5, 12)) == {1.0, round(np.sqrt(2), 12)}
+    with pytest.raises(ValueError, match="angle=22.5: a rotated lattice does not tile its box"):
+        cubic_lattice_network((4, 4, 4), angle=22.5, pbc=True)
+
+
 @pytest.mark.parametrize("kwargs, message", [
     (dict(min_dist=0.9, cutoff=0.885), "cutoff=0.885 must be larger than min_dist=0.9"),
     (dict(box=(0, 1, 1)), "box="), (dict(box=(1, np.nan, 1)), "box="),

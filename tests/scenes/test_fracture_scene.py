@@ -100,3 +100,16 @@ def test_an_interrupted_scene_keeps_its_history_in_file_and_row(tmp_path, monkey
     assert row.fracture_status == "interrupted"
     rows = read_history("bar_breaks.csv")
     assert 0 < len(rows) == row.data["arrays"]["fracture_history_spring"].size
+
+
+def test_a_turned_lattice_breaks_along_its_own_axes(tmp_path, monkeypatch):
+    """network.angle turns the lattice and the measures' axes with it: the broken springs of a
+    lattice turned by 22.5 degrees are its (turned) directions, A = 1.  A periodic turned
+    lattice is refused."""
+    monkeypatch.chdir(tmp_path)
+    lattice = dict(TINY, network=dict(kind="lattice", shape=[10, 6, 4], spacing=0.5, box=[5.0, 3.0, 2.0],
+                                      angle=22.5), fracture=dict(TINY["fracture"], max_breaks=15, frames=0))
+    m = run_scene(scene_from_dict(lattice))["metrics"]["fracture"]
+    assert m["breaks"] >= 3 and m["anisotropy"] == pytest.approx(1.0)
+    with pytest.raises(SceneError, match="network.angle = 22.5: a rotated lattice does not tile its box"):
+        scene_from_dict(dict(lattice, outputs=["kl_score"], network=dict(lattice["network"], pbc=True)))

@@ -48,12 +48,12 @@ def anisotropy(u_s3, half_angle_deg=10.0, axes=LATTICE_DIRECTIONS) -> tuple[floa
     return (f - f0) / (1.0 - f0), float(np.sqrt(f0 * (1.0 - f0) / len(u_s3)) / (1.0 - f0))
 
 
-def crack_normal(midpoints_s3) -> tuple[np.ndarray, float]:
+def crack_normal(midpoints_s3, axes=LATTICE_DIRECTIONS) -> tuple[np.ndarray, float]:
     """(the unit normal of the plane best fitting ``midpoints_s3``, its angle in degrees to the
-    nearest lattice direction)."""
+    nearest of ``axes``, the lattice directions)."""
     centred = midpoints_s3 - midpoints_s3.mean(axis=0)
     normal = np.linalg.eigh(centred.T @ centred)[1][:, 0]
-    angle = float(np.degrees(np.arccos(min(1.0, np.max(np.abs(LATTICE_DIRECTIONS @ normal))))))
+    angle = float(np.degrees(np.arccos(min(1.0, np.max(np.abs(axes @ normal))))))
     return normal, angle
 
 
