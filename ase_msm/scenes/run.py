@@ -17,6 +17,7 @@ from .effects import EFFECTS, Context, line_points  # noqa: F401  (line_points: 
 from .outputs import OUTPUTS, paths
 from .plan import cache_keys, check_memory, effects, estimate, size
 from .provenance import stamp
+from .sections import Scene
 
 
 class _Log:
@@ -83,12 +84,17 @@ def run_scene(scene, logfile=None, cache=None, overwrite=False):
 
     Raises
     ------
+    TypeError
+        ``scene`` is not a Scene (``load_scene`` returns ``(raw, scene)``: pass the second).
     SceneError
         The scene cannot run as written (its network cannot be built, a periodic file with
         loaded outputs, a tuning option the method refuses, ...); ``plan.MemoryLimitError``
         (a SceneError), before any work, when its estimated peak memory exceeds the free
         memory or ``limits.memory_gb``.
     """
+    if not isinstance(scene, Scene):
+        hint = " (load_scene returns (raw, scene): pass the scene)" if isinstance(scene, tuple) else ""
+        raise TypeError(f"run_scene takes a Scene, got a {type(scene).__name__}{hint}")
     peak = check_memory(scene)
     run = Runner(scene, logfile, cache)
     nodes, springs = size(scene)

@@ -356,3 +356,12 @@ def test_elastic_metrics_keep_stability_and_the_solver():
                                  material=dict(K=100.0, nu=0.3), stiffness=dict(variant="kL const")))
     metrics = run_scene(scene)["metrics"]["elastic"]
     assert metrics["stable"] is True and metrics["min_eigenvalue"] > 0 and metrics["solver"] in ("direct", "iterative")
+
+
+def test_run_scene_given_what_load_scene_returns_says_what_to_pass(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(scene_from_dict(dict(name="s", outputs=["bulk_stress"], network=dict(box=[4.0] * 3))).to_toml())
+    with pytest.raises(TypeError, match=r"run_scene takes a Scene, got a tuple \(load_scene returns \(raw, scene\)"):
+        run_scene(load_scene(str(path)))
+    with pytest.raises(TypeError, match="run_scene takes a Scene, got a dict$"):
+        run_scene(load_scene(str(path))[0])
