@@ -3,7 +3,8 @@
 An effect computes one value from the run's ``Context`` (``compute``); ``then`` applies
 it to the run (the table a tuning returns, the atoms a load makes).  ``seconds`` is its
 time on the paper cube here (6,860 nodes, 54k springs, one BLAS thread), scaled by the
-spring count unless ``fixed``; ``count`` names the process counter
+spring count, plus ``base`` seconds that do not grow with it (a plot's rendering, the
+interpreter's share); ``count`` names the process counter
 (``ase_msm.base.counters``) that a computed, not cached, value increments.  Which effects
 a scene needs follows from its outputs (``outputs.OUTPUTS``) and its variant, in
 ``plan.effects``; ``run.run_scene`` runs exactly those, in the order of ``EFFECTS``.
@@ -63,13 +64,13 @@ class Context:
 @dataclass(frozen=True)
 class Effect:
     """One computation: ``compute(ctx) -> value``, ``then(ctx, value)`` (optional), its cost
-    on the paper cube (``seconds``; ``fixed``: not scaled by the spring count) and the
+    on the paper cube (``seconds``, scaled by the spring count, plus ``base``, not) and the
     ``count`` it increments."""
 
     name: str
     compute: Callable
     seconds: float
-    fixed: bool = False
+    base: float = 0.0
     count: str | None = None
     then: Callable | None = None
 
@@ -203,11 +204,12 @@ def _bulk(ctx):
     return measures.bulk_stress(ctx.atoms, ctx.network, ctx.scene.load.strain)
 
 
-TUNING_SECONDS = {"kL-tune": 0.1, "ikL-tune": 0.8, "elastic-tune": 6.0,  # elastic-tune: ~8 tensors of a 10^3 cell
+TUNING_SECONDS = {"kL-tune": 0.1, "ikL-tune": 1.2, "elastic-tune": 6.0,  # elastic-tune: ~8 tensors of a 10^3 cell
                   "surface-tune": 20.0}  # elastic-tune of a 6^3 cell and 3-4 slabs; 0 when cached
 
 EFFECTS = {e.name: e for e in (
-    Effect("network", lambda ctx: build_network(ctx.scene.network), 0.3, count="network", then=_network_built),
+    Effect("network", lambda ctx: build_network(ctx.scene.network), 0.3, base=0.03, count="network",
+           then=_network_built),
     Effect("stiffness", lambda ctx: ctx.network.with_stiffness(ctx.material, ctx.variant.rule,
                                                                ctx.scene.stiffness.density), 0.01,
            then=lambda ctx, springs: setattr(ctx, "springs", springs)),
@@ -218,29 +220,29 @@ EFFECTS = {e.name: e for e in (
     Effect("bonds line", _line_probes, 0.045, count="bond_matrix"),  # the probes' search runs over every spring
     Effect("load", _load, 0.002, then=_loaded),
     Effect("bulk_stress scaled", _bulk, 0.02),  # the first stress of the loaded state
-    Effect("line stress scaled", lambda ctx: _line(ctx, "stress"), 0.002, fixed=True),
-    Effect("line strain scaled", lambda ctx: _line(ctx, "strain"), 0.001, fixed=True),
+    Effect("line stress scaled", lambda ctx: _line(ctx, "stress"), 0.0, base=0.002),
+    Effect("line strain scaled", lambda ctx: _line(ctx, "strain"), 0.0, base=0.001),
     Effect("relax", lambda ctx: (relax(ctx.atoms, ctx.scene.solver), ctx.atoms.positions.copy()), 0.1,
            count="relaxation", then=_relaxed),  # seconds: MSMNewton; plan.RELAX_SECONDS for the others
-    Effect("bonds nodes", lambda ctx: node_probes(ctx.network, ctx.radius), 0.8, count="bond_matrix"),
+    Effect("bonds nodes", lambda ctx: node_probes(ctx.network, ctx.radius), 1.2, count="bond_matrix"),
     Effect("bulk_stress", _bulk, 0.01),
-    Effect("line stress", lambda ctx: _line(ctx, "stress"), 0.002, fixed=True),
-    Effect("line strain", lambda ctx: _line(ctx, "strain"), 0.001, fixed=True),
+    Effect("line stress", lambda ctx: _line(ctx, "stress"), 0.0, base=0.002),
+    Effect("line strain", lambda ctx: _line(ctx, "strain"), 0.0, base=0.001),
     Effect("node stress", lambda ctx: writers.node_stress(
         ctx.values["bonds nodes"], ctx.atoms, ctx.scaled_positions, ctx.scene.hardy.component,
-        ctx.paths.get("hardy_nodes"), ctx.overwrite), 0.04),
+        ctx.paths.get("hardy_nodes"), ctx.overwrite), 0.04, base=0.1),
     Effect("young", _young, 0.003),
     Effect("uniaxial", lambda ctx: middle_response(ctx.atoms, ctx.network.positions, ctx.network.box), 0.003),
     Effect("poisson", lambda ctx: measures.lateral_poisson(ctx.network.positions, ctx.atoms.positions,
                                                            ctx.network.box), 0.002),
     Effect("spring_forces", lambda ctx: writers.spring_forces(
         ctx.atoms, ctx.scene.files.slab, ctx.paths["spring_forces"], ctx.overwrite,
-        f"nu = {ctx.scene.material.nu:g}, {ctx.scene.stiffness.variant}"), 1.0),
+        f"nu = {ctx.scene.material.nu:g}, {ctx.scene.stiffness.variant}"), 0.3, base=0.7),  # base: the PNG
     Effect("spring_lammps", lambda ctx: writers.spring_lammps(ctx.atoms, ctx.paths["spring_lammps"], ctx.overwrite),
            0.5),
     Effect("spring_vtk", lambda ctx: writers.spring_vtk(ctx.atoms, ctx.scaled_positions, ctx.paths["spring_vtk"],
                                                         ctx.overwrite), 0.5),
-    Effect("fracture", fracture_test, 300.0),  # the 54k-spring notched bar to separation: docs/fracture.md
+    Effect("fracture", fracture_test, 0.0),  # seconds per break and breaks: plan.fracture_seconds
     Effect("trajectory", lambda ctx: writers.write_trajectory(
         ctx.paths["trajectory"], ctx.scaled_frame, springview.result_frame(ctx.atoms), overwrite=ctx.overwrite), 0.03),
 )}

@@ -3,9 +3,11 @@
 ``cache_keys`` says what each shareable effect depends on: the runner reuses a sweep's
 earlier result under the same key, and the estimate of a sweep counts each key once.
 """
+import functools
 import json
 import math
 import os
+import time
 
 import numpy as np
 
@@ -28,6 +30,31 @@ RELAX_SECONDS = {"newton": 0.1, "fire": 0.3, "lbfgs": 0.3}
 MIN_EFFECT_SECONDS = 0.005  # the interpreter's share of any effect (a 4^3 cube: 0.18 s CPU for 12 effects)
 CUBE_SIDE = 10.0 / 0.46  # the paper cube's side in node spacings (min_dist)
 NETWORK_GROWTH = 1.25  # RSA to 10^4 consecutive rejections: 0.4-0.55 s at 10^3, 2.7-3.0 s at 16^3 (CPU, load 11)
+
+
+PROBE_SECONDS = 0.053  # machine_speed's probe, CPU s, on the machine and at the speed the figures here were fitted
+
+
+@functools.lru_cache(maxsize=None)
+def machine_speed() -> float:
+    """How many times slower this machine runs now than the one the effects' seconds were
+    measured on (> 1: slower): a probe of the same kinds of work (a small network's RSA and pair
+    search, kernel passes at D != 0), best of 3, once per process (~0.1 s).  A shared or
+    virtual machine's speed wanders by up to 2x over minutes (the paper cube 0.30-0.45 s here),
+    which the fixed figures cannot follow."""
+    from ..kernel.forces import KernelPass, SpringArrays
+    from ..model.network import random_network
+
+    network = random_network(box=(4.0, 4.0, 4.0), seed=1)
+    arrays = SpringArrays(network.springs, 0.3)
+    best = float("inf")
+    for _ in range(3):
+        start = time.process_time()
+        random_network(box=(4.0, 4.0, 4.0), seed=2)
+        for _ in range(100):
+            KernelPass(network.positions, arrays)
+        best = min(best, time.process_time() - start)
+    return best / PROBE_SECONDS
 
 
 def key(*parts) -> str:
@@ -87,25 +114,47 @@ def _side(scene):
 
 def _relax_factor(scene):
     """How much harder than the paper cube's 1 % expansion at nu = 0.25 the relaxation is: D != 0
-    (a second pass per force call: x1.8), a large K / G towards nu = 0.5 (more Krylov
-    iterations: x (K/G ratio) under a uniaxial load, which shears; under an expansion from x1 at
-    1 % strain to the full ratio at 10 %) and a large strain (1 + log10(strain / 1 %)).  Fitted
-    to CPU seconds measured / estimated: the cube at 1 % expansion, nu 0.25 0.07-0.12 / 0.10,
-    nu 0.4 0.16 / 0.18; the block, nu 0.4 3.5 / 3.5; the Figure 3 sweep (10 % compression), nu 0.49
-    11.0 / 10.7, 0.25 0.20 / 0.20, 0 0.36 / 0.36, -0.99 0.49 / 0.36."""
+    (a second pass per force call: x1.8), a uniaxial load (it shears: x2), a large K / G towards
+    nu = 0.5 (more Krylov iterations: x (K/G ratio)^0.6 under a uniaxial load; under an
+    expansion from x1 at 1 % strain to that at 10 %), a small K / G towards nu = -1 (x its
+    inverse to the power 1/4) and a large strain (1 + log10(strain / 1 %)).  Fitted to CPU
+    seconds measured / estimated on a quiet machine (AMD EPYC, 2026-12-21, before the speed
+    probe's correction): the cube at 1 % expansion, nu 0.25 0.10 / 0.10, 8^3 nu 0.4 0.09 / 0.07;
+    the block nu 0.25 1.31 / 1.38, nu 0.4 4.8 / 4.6, 20 x 5 x 5 nu 0.25, 0.4, -0.5 0.23 / 0.20,
+    0.59 / 0.67, 0.74 / 0.64; Figure 3's 10 % compression on 8^3, nu 0.25 0.16 / 0.16, nu 0.4
+    0.67 / 0.55, and on 10^3 at nu 0.49 9.0 / 5.5."""
     nu = material_of(scene).nu
     decades = min(max(np.log10(abs(scene.load.strain) / 0.01), 0.0), 1.0)
-    exponent = 1.0 if scene.load.kind == "uniaxial" else decades
-    stiffness_ratio = max((1 + nu) / (1 - 2 * nu) / 2.5, 1.0)  # (K / G) / (K / G at nu = 0.25)
+    uniaxial = scene.load.kind == "uniaxial"
+    exponent = 1.0 if uniaxial else decades
+    ratio = (1 + nu) / (1 - 2 * nu) / 2.5  # (K / G) / (K / G at nu = 0.25)
+    stiffness_ratio = ratio ** (0.6 * exponent) if ratio >= 1.0 else (1.0 / ratio) ** (0.25 * exponent)
     dispersive = 1.0 if abs(nu - 0.25) < 1e-12 else 1.8
-    return dispersive * stiffness_ratio ** exponent * (1.0 + max(np.log10(abs(scene.load.strain) / 0.01), 0.0))
+    return (dispersive * (2.0 if uniaxial else 1.0) * stiffness_ratio
+            * (1.0 + max(np.log10(abs(scene.load.strain) / 0.01), 0.0)))
+
+
+FRACTURE_SECONDS_PER_SPRING = 9e-6  # per break and spring (relaxations, ratios, component search): docs/fracture.md
+FRACTURE_BREAKS = 63.0  # breaks to failure of a notched bar of 1,000 springs; x (springs / 1000)^(2/3): its section
+
+
+def fracture_seconds(scene, springs):
+    """The fracture test: seconds per break (~ the springs) times the breaks, ``max_breaks`` or
+    those of a crack across the section (the 12k-spring notched bar: 332; 20 breaks there 1.9
+    CPU s measured / 2.2 estimated); x1.5 at D != 0."""
+    breaks = FRACTURE_BREAKS * (springs / 1000.0) ** (2.0 / 3.0)
+    if scene.fracture.max_breaks:
+        breaks = min(breaks, scene.fracture.max_breaks)
+    dispersive = 1.0 if abs(material_of(scene).nu - 0.25) < 1e-12 else 1.5
+    return FRACTURE_SECONDS_PER_SPRING * springs * breaks * dispersive
 
 
 def estimate(scene, seen=None):
-    """[(effect, seconds)]: the cube's figures scaled by the spring count (the Hardy line's are
-    fixed); with ``seen`` (a set of cache keys) an effect a sweep already ran costs 0."""
+    """[(effect, CPU seconds)]: the cube's figures scaled by the spring count (``Effect.base`` does
+    not scale: the Hardy line's, a plot's) and by this machine's speed now (``machine_speed``);
+    with ``seen`` (a set of cache keys) an effect a sweep already ran costs 0."""
     nodes, springs = size(scene)
-    scale = springs / CUBE_SPRINGS
+    scale, speed = springs / CUBE_SPRINGS, machine_speed()
     keys = cache_keys(scene)
     rows = []
     for name in effects(scene):
@@ -119,10 +168,12 @@ def estimate(scene, seen=None):
             if scene.solver.name != "newton":  # first-order steps ~ the decades of force reduction (1e-5: 5)
                 seconds *= max(np.log10(1.0 / scene.solver.fmax), 1.0) / 5.0
         elif name == "network" and scene.network.kind == "random":  # a fixed rejection count: slower per node as it grows
-            seconds = EFFECTS[name].seconds * scale ** NETWORK_GROWTH
+            seconds = EFFECTS[name].base + EFFECTS[name].seconds * scale ** NETWORK_GROWTH
+        elif name == "fracture":
+            seconds = fracture_seconds(scene, springs)
         else:
-            seconds = EFFECTS[name].seconds * (1.0 if EFFECTS[name].fixed else scale)
-        rows.append((name, max(seconds, MIN_EFFECT_SECONDS)))
+            seconds = EFFECTS[name].base + EFFECTS[name].seconds * scale
+        rows.append((name, max(seconds, MIN_EFFECT_SECONDS) * speed))
     return rows
 
 
@@ -199,8 +250,9 @@ def describe(scene):
              f"network ~{nodes} nodes, ~{springs} springs{' (periodic)' if scene.network.pbc else ''}; "
              f"variant {scene.stiffness.variant}{mechanics}"]
     lines += [f"  {name:<22} ~{seconds:8.3f} s" for name, seconds in rows]
-    lines.append(f"  {'total':<22} ~{sum(s for _, s in rows):8.3f} s  (estimate from the paper cube on this "
-                 "machine, scaled by the spring count and, for the relaxation, by nu, D and the strain)")
+    lines.append(f"  {'total':<22} ~{sum(s for _, s in rows):8.3f} s  (CPU; figures of the paper cube scaled by the "
+                 "spring count and, for the relaxation, by nu, D and the strain, and by this machine's speed now: "
+                 f"x{machine_speed():.2f})")
     lines.append(f"  {'wall time now':<22} ~{wall_seconds(sum(s for _, s in rows)):8.3f} s  (at the load average "
                  f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores: the estimate x max(1, (load + 1) / cores))")
     lines.append(f"  {'peak memory':<22} ~{peak_memory(scene) / 1e9:8.3f} GB (estimate; {gigabytes(free_memory())} free "

@@ -101,6 +101,29 @@ def test_peak_memory_estimate_is_within_2x_of_the_measured_peak(tmp_path, sets):
     assert 0.5 < estimate / peak < 2.0
 
 
+@pytest.mark.parametrize("path, sets", [
+    ("cube.toml", ["network.box=[8, 8, 8]"]),                                        # expansion, Hardy line
+    ("block.toml", ["network.box=[20, 5, 5]", "material.nu=0.4"]),                   # uniaxial, D != 0
+    ("figure3.toml", ["sweep={}", "material.nu=0.25", "network.box=[8, 8, 8]"]),     # 10 %, the springs' PNG
+    ("notched_bar.toml", ["fracture.max_breaks=20"]),                                 # breaks
+])
+def test_time_estimate_is_within_2x_of_the_measured_cpu(tmp_path, path, sets):
+    """The plan's seconds against the CPU seconds of the scene run here, its second run (the
+    first loads or compiles the kernels).  This machine's own speed wanders by up to 1.5x from
+    one minute to the next (the same scene 0.30-0.45 s), so 2x is the bound to hold."""
+    import time
+
+    from ase_msm.scenes.run import run_scene
+
+    _, scene = load_scene(str(Path(CUBE).parent / path), [*sets, f"files.prefix='{tmp_path}/x'"])
+    run_scene(scene, overwrite=True)
+    start = time.process_time()
+    run_scene(scene, overwrite=True)
+    measured = time.process_time() - start
+    planned = sum(seconds for _, seconds in plan.estimate(scene))
+    assert 0.5 < measured / planned < 2.0, (measured, planned)
+
+
 def test_plan_shows_time_and_memory(capsys):
     assert cli.main(["run", CUBE, "--plan"]) == 0
     text = capsys.readouterr().out
