@@ -19,7 +19,7 @@ import sys
 import time
 
 from ase_msm.scenes import scene_from_dict
-from ase_msm.scenes.cluster import DaskExecutor
+from ase_msm.scenes.cluster import DaskExecutor, forget_network
 from ase_msm.scenes.executor import Serial, points_of
 
 
@@ -125,9 +125,10 @@ def _same_samples(a, b):
 
 
 def pareto_warm(quick, repeats=1):
-    """The grid's run alone, the cluster started and its workers warmed (ase_msm imported, numba's
-    cache loaded by one scene each): ``pareto_rows`` in this process against on 2 workers,
-    interleaved; wall seconds, and the scenes' CPU seconds summed over their reports."""
+    """The grid's run alone, the cluster started and its workers warmed (the grid run on it once
+    first: ase_msm imported, numba's cached functions loaded in each worker): ``pareto_rows`` in
+    this process against on 2 workers, interleaved; wall seconds, and the scenes' CPU seconds
+    summed over their reports."""
     from ase_msm.scenes.pareto import pareto_rows
 
     def timed(executor):
@@ -138,10 +139,12 @@ def pareto_warm(quick, repeats=1):
         return time.perf_counter() - t0, sum(cpu)
 
     with DaskExecutor(workers=2) as dask:
-        dask.run([[p] for p in tiny_points(2)], lambda p, r: None)
+        timed(dask)
+        timed(Serial())
         for _ in range(repeats):
             before = load()
             serial, serial_cpu = timed(Serial())
+            dask.client.run(forget_network)  # the warm-up's networks (and what they share) are gone
             remote, remote_cpu = timed(dask)
             print(f"pareto{' --quick' if quick else ''} warm: serial {serial:.1f} s wall ({serial_cpu:.1f} CPU s in "
                   f"the scenes), 2 workers {remote:.1f} s wall ({remote_cpu:.1f} CPU s): {serial / remote:.2f}x "

@@ -72,6 +72,12 @@ def _worker_cache(scenes):
     return _LAST["cache"]
 
 
+def forget_network():
+    """Drop this worker's shared effects (``executor.client.run(forget_network)`` on every
+    worker): the next task builds its network again.  For timing runs against each other."""
+    _LAST["network"], _LAST["cache"] = None, {}
+
+
 def run_group_remote(scenes, logged=True):
     """``run_group`` on a worker: threads pinned, files written into a temporary folder and
     returned as bytes ({path as the scene names it: bytes}, under ``report["payload"]``),

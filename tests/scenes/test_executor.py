@@ -41,9 +41,16 @@ def scene_file(tmp_path, **changes):
 
 
 def without_times(text):
-    """Printed reports less the lines that hold times (effects, totals) and the log lines."""
+    """Printed reports less the lines that hold times (effects, totals) and the log lines, one
+    block per report, in the order of their names (a cluster prints them as they arrive)."""
     skipped = ("effects:", "total", "small[", "wrote")
-    return [line for line in text.splitlines() if not line.lstrip().startswith(skipped)]
+    reports = []
+    for line in text.splitlines():
+        if line.startswith("== "):
+            reports.append([])
+        if reports and not line.lstrip().startswith(skipped):
+            reports[-1].append(line)
+    return sorted(reports)
 
 
 def test_scene_key_is_stable_and_tells_scenes_apart(tmp_path):
