@@ -16,7 +16,6 @@ import pathlib
 import resource
 import shutil
 import subprocess
-import sys
 import tempfile
 import time
 
@@ -30,14 +29,15 @@ COMMANDS = [("ase-msm demo", "cold cache"), ("ase-msm demo --overwrite", "warm")
 
 
 def timed(command, cwd, env):
-    """(CPU s of the finished children, wall s, exit code) of one shell command."""
+    """(CPU s of the finished children, wall s, exit code, the output's last lines) of one shell command."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    code = subprocess.run(command, shell=True, cwd=cwd, env=env, stdout=subprocess.DEVNULL,
-                          stderr=subprocess.PIPE, text=True).returncode
+    out = subprocess.run(command, shell=True, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                         text=True)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime, wall, code
+    tail = "\n".join(out.stdout.splitlines()[-12:])
+    return after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime, wall, out.returncode, tail
 
 
 def main(argv=None):
@@ -56,13 +56,18 @@ def main(argv=None):
         venv = os.path.join(clone, ".venv")
         env = dict(os.environ, PATH=os.path.join(venv, "bin") + os.pathsep + os.environ["PATH"], VIRTUAL_ENV=venv)
         env.pop("NUMBA_CACHE_DIR", None)  # the clone's own __pycache__: cold
-        steps = [(f"{sys.executable} -m venv .venv && pip install -q -e '.[test,examples,distributed]'", "install")]
+        steps = [("python3 -m venv .venv && pip install -q -e '.[test,examples,distributed]'", "install")]
         steps += COMMANDS + ([("python -m pytest -q", "tests")] if args.tests else [])
-        print(f"| command | | CPU s | wall s | load average (1 min) |\n|---|---|---|---|---|")
+        print("| command | | CPU s | wall s | load average (1 min) |\n|---|---|---|---|---|")
+        failed = []
         for command, note in steps:
-            cpu, wall, code = timed(command, clone, env)
+            cpu, wall, code, tail = timed(command, clone, env)
             status = "" if code == 0 else f" (exit {code})"
             print(f"| `{command}` | {note}{status} | {cpu:.1f} | {wall:.1f} | {os.getloadavg()[0]:.2f} |", flush=True)
+            if code:
+                failed.append((command, tail))
+        for command, tail in failed:
+            print(f"\n{command}: exit non-zero; its last lines:\n{tail}")
     finally:
         if not args.keep:
             shutil.rmtree(folder, ignore_errors=True)
