@@ -35,6 +35,11 @@ def _number(text: str) -> float:
     return value
 
 
+def finite_float(text: str) -> float:
+    """Any finite number (an angle, an offset)."""
+    return _number(text)
+
+
 def positive_float(text: str) -> float:
     """A finite number > 0 (moduli, force tolerances, lengths)."""
     value = _number(text)

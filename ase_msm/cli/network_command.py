@@ -7,6 +7,7 @@ import time
 from ..scenes.spec import NetworkSpec, scene_from_dict
 from .args import (
     add_common_options,
+    finite_float,
     network_output,
     poisson_ratio,
     positive_float,
@@ -37,6 +38,8 @@ def add_command(sub):
     net.add_argument("--shape", type=positive_int, nargs=3, default=defaults.shape, metavar=("NX", "NY", "NZ"),
                      help="lattice: nodes along x, y, z")
     net.add_argument("--spacing", type=positive_float, default=defaults.spacing, help="lattice: spacing, Å")
+    net.add_argument("--angle", type=finite_float, default=defaults.angle,
+                     help="lattice: turned about z by this many degrees and cut to the box (free only)")
     net.add_argument("--pbc", action="store_true", help="periodic: springs across the box, every node inner")
     net.add_argument("--K", type=positive_float, default=100.0, help="bulk modulus of the stiffness table, eV/Å^3")
     net.add_argument("--nu", type=poisson_ratio, default=0.25, help="Poisson ratio (its D is stored in the file)")
@@ -51,7 +54,8 @@ def network_command(args):
     from ..scenes.spec import SceneError, material_of
 
     spec = dict(kind=args.kind, box=list(args.box), min_dist=args.min_dist, cutoff=args.cutoff, seed=args.seed,
-                max_rejections=args.max_rejections, shape=list(args.shape), spacing=args.spacing, pbc=args.pbc)
+                max_rejections=args.max_rejections, shape=list(args.shape), spacing=args.spacing, pbc=args.pbc,
+                angle=args.angle)
     try:
         scene = scene_from_dict(dict(name=f"network {args.path}", outputs=["kl_score"], network=spec,
                                      material=dict(K=args.K, nu=args.nu),

@@ -26,6 +26,9 @@ from ase_msm.cli import paper_commands as paper
     (["demo", "--seed", "-3"], "seed -3 must lie in [0, 2^32)"),
     (["demo", "--output", "no/such/folder/c.traj"], "does not exist"),
     (["cube", "--db", "no/such/folder/r.db"], "does not exist"),
+    (["network", "x.npz", "--kind", "lattice", "--angle", "nan"], "argument --angle: 'nan' is not a finite number"),
+    (["network", "x.npz", "--kind", "lattice", "--angle", "10", "--pbc"],
+     "network.angle = 10.0: a rotated lattice does not tile its box: it is free only"),
 ])
 def test_bad_arguments_are_usage_errors(capsys, argv, message):
     exits_with_usage_error(capsys, argv, message)
