@@ -193,8 +193,9 @@ class DaskExecutor:
     def run(self, groups, on_done, logfile=None, overwrite=False, cache=None):
         """Each group as one task; ``on_done(point, report)`` for its points when it arrives.
         The groups are submitted network by network (first appearance first), so that a
-        worker's consecutive tasks share their network (``_worker_cache``); ``cache`` is the
-        serial executor's and is not used here."""
+        worker's consecutive tasks share their network (``_worker_cache``), which the workers
+        drop when the run ends (a long-lived cluster holds no network between runs); ``cache``
+        is the serial executor's and is not used here."""
         first = {}
         for group in groups:
             first.setdefault(cache_keys(group[0].scene)["network"], len(first))
@@ -202,6 +203,7 @@ class DaskExecutor:
         task = functools.partial(run_group_remote, logged=logfile is not None)
         for i, result in self._finished(task, [[p.scene for p in group] for group in groups]):
             self._arrived(groups[i], result, on_done, logfile, overwrite)
+        self.client.run(forget_network)
 
     def _arrived(self, group, result, on_done, logfile, overwrite):
         if isinstance(result, BaseException):

@@ -218,7 +218,7 @@ def test_a_worker_over_its_memory_limit_is_a_named_failure(cluster, monkeypatch)
 def test_a_worker_shares_a_network_between_consecutive_groups_and_keeps_glibc_defaults(tmp_path, cluster):
     """Two tasks on one network on one worker: the second takes the network (and the variant's
     stiffness) from the first, as the serial executor does; another network replaces it (one
-    network held per worker).  The workers' environment is pinned and has no
+    network held per worker), and the end of an executor's run drops it.  The workers' environment is pinned and has no
     MALLOC_TRIM_THRESHOLD_ (distributed's default 65536 made each scene 1.2-1.3x slower)."""
     from ase_msm.scenes.cluster import run_group_remote
 
@@ -234,5 +234,8 @@ def test_a_worker_shares_a_network_between_consecutive_groups_and_keeps_glibc_de
     assert cached(seed5) == []
     assert cached(seed5) == ["network", "relax", "stiffness"]  # the same scene again: all it shares
     assert "network" not in cached(seed6) and "network" not in cached(seed5)
+    cluster.run(group_points(sweep_grid(raw, scene))[:1], lambda point, report: None)  # a run drops them at its end
+    held = cluster.client.run(lambda: __import__("ase_msm.scenes.cluster", fromlist=["_LAST"])._LAST["network"])
+    assert set(held.values()) == {None}
     environ = cluster.client.run(lambda: {k: os.environ.get(k) for k in ("MALLOC_TRIM_THRESHOLD_", "OMP_NUM_THREADS")})
     assert all(e == {"MALLOC_TRIM_THRESHOLD_": None, "OMP_NUM_THREADS": "1"} for e in environ.values())
