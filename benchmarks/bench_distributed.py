@@ -19,7 +19,7 @@ import sys
 import time
 
 from ase_msm.scenes import scene_from_dict
-from ase_msm.scenes.cluster import DaskExecutor, forget_network
+from ase_msm.scenes.cluster import DaskExecutor
 from ase_msm.scenes.executor import Serial, points_of
 
 
@@ -144,7 +144,6 @@ def pareto_warm(quick, repeats=1):
         for _ in range(repeats):
             before = load()
             serial, serial_cpu = timed(Serial())
-            dask.client.run(forget_network)  # the warm-up's networks (and what they share) are gone
             remote, remote_cpu = timed(dask)
             print(f"pareto{' --quick' if quick else ''} warm: serial {serial:.1f} s wall ({serial_cpu:.1f} CPU s in "
                   f"the scenes), 2 workers {remote:.1f} s wall ({remote_cpu:.1f} CPU s): {serial / remote:.2f}x "
