@@ -73,8 +73,8 @@ def _worker_cache(scenes):
 
 
 def forget_network():
-    """Drop this worker's shared effects (``executor.client.run(forget_network)`` on every
-    worker): the next task builds its network again.  For timing runs against each other."""
+    """Drop this worker's shared effects (``DaskExecutor.run`` has every worker do it when the
+    run ends): the next task builds its network again."""
     _LAST["network"], _LAST["cache"] = None, {}
 
 
