@@ -31,12 +31,11 @@ raised; ``reason`` says why) or "interrupted" (KeyboardInterrupt: the result up 
 completed break is returned).
 """
 import numpy as np
-from ase.constraints import FixAtoms
 
-from ...kernel.breakable import BreakingCalculator
-from ...static.newton import ConvergenceError, MSMNewton, allowed_projectors
+from ...static.newton import ConvergenceError
+from .breaking import BreakingRun
 from .loading import CONTROLS, FractureError, FractureResult, Loading, choice  # noqa: F401  (the driver's API)
-from .topology import components, fragments, joined, loose_nodes
+from .topology import joined
 
 PROTOCOLS = ("weakest", "all")
 SCALINGS = ("linear", "solve")
@@ -44,7 +43,7 @@ STATUSES = ("separated", "load_dropped", "budget", "solver_failed", "interrupted
 LINEAR_SLACK = 1e-3  # linear scaling scales again while the most loaded spring is this far below its strength
 
 
-class FractureRun:
+class FractureRun(BreakingRun):
     """One quasi-static test (module docstring) of ``atoms`` (rest positions; free body) with
     ``springs`` and ``strengths``, dispersion ``D``, under ``loading``.
 
@@ -73,57 +72,29 @@ class FractureRun:
     def __init__(self, atoms, springs, strengths, D, loading, protocol="weakest", scaling="linear", max_breaks=None,
                  drop_fraction=0.1, first_strain=1e-3, fmax=None, history=None, on_state=None,
                  ratio_tolerance=1e-6, max_newton_steps=200):
-        strengths.check_table(springs)
         self.protocol = choice("protocol", protocol, PROTOCOLS)
         self.scaling = choice("scaling", scaling, SCALINGS)
         if not (0.0 <= float(drop_fraction) < 1.0):
             raise FractureError(f"drop_fraction={drop_fraction!r} must lie in [0, 1)")
-        if max_breaks is not None and int(max_breaks) < 1:
-            raise FractureError(f"max_breaks={max_breaks!r} must be at least 1")
-        self.atoms = atoms.copy()
-        self.atoms.calc = BreakingCalculator(springs, D=D)
-        self.springs, self.strengths, self.loading = springs, strengths, loading
-        self.max_breaks = len(springs) if max_breaks is None else int(max_breaks)
+        super().__init__(atoms, springs, strengths, D, loading.base_n | loading.grip_n, loading.constraints,
+                         max_breaks, fmax, history, on_state, max_newton_steps)
+        self.loading = loading
         self.drop_fraction, self.ratio_tolerance = float(drop_fraction), float(ratio_tolerance)
-        self.max_newton_steps = int(max_newton_steps)
-        self.reference_n3 = self.atoms.positions.copy()
         extent = np.ptp(self.reference_n3 @ loading.direction)
         self.first_u = float(first_strain) * max(extent, float(np.mean(springs.rest_length_p)))
-        self.fmax = 1e-10 * float(np.mean(springs.stiffness_p * springs.rest_length_p)) if fmax is None else fmax
-        self.history, self.on_state = history, on_state
-        self.held_n = loading.base_n | loading.grip_n
-        self.out_n = np.zeros(len(atoms), bool)
         self.u = self.last_u = 0.0
-        self.load = 0.0
-        self.rows, self.fragment_sizes, self.broken = [], [], []
         self.curve = [(0.0, 0.0)]  # the rest state: the load curve (and the work) start at the origin
-        self.avalanche = -1
-        self.relaxations = self.newton_steps = 0
-        self._constrain()
-
-    @property
-    def calc(self) -> BreakingCalculator:
-        return self.atoms.calc
-
-    def _constrain(self):
-        self.atoms.set_constraint([FixAtoms(mask=self.held_n | self.out_n), *self.loading.constraints])
 
     def relax(self, u):
         """Relax with the grip at displacement ``u`` (warm start: the last displacements scaled); the reaction."""
         x_n3 = self.atoms.positions
         scale = u / self.last_u if self.last_u > 0 else 0.0
-        free_n = ~(self.held_n | self.out_n)
+        free_n = self.free_n()
         x_n3[free_n] = self.reference_n3[free_n] + scale * (x_n3[free_n] - self.reference_n3[free_n])
         grip = self.loading.grip_n
         x_n3[grip] = self.reference_n3[grip] + u * self.loading.direction
         self.atoms.positions = x_n3
-        if free_n.any():
-            optimizer = MSMNewton(self.atoms, logfile=None)
-            optimizer.run(fmax=self.fmax, steps=self.max_newton_steps)
-            self.newton_steps += optimizer.nsteps
-            if not optimizer.converged():
-                raise ConvergenceError(f"MSMNewton did not reach fmax={self.fmax:.3g} in {self.max_newton_steps} steps")
-        self.relaxations += 1
+        self.relax_free()
         self.u = self.last_u = float(u)
         f_n3 = self.calc.kernel_pass(self.atoms, springs=True).forces  # S_p, L_p too: ratios() reuses them
         self.load = float(-np.sum(f_n3[grip] @ self.loading.direction))
@@ -143,15 +114,19 @@ class FractureRun:
             f = self.relax(self.u * F / f if f > 0 else 2.0 * self.u)
         raise ConvergenceError(f"no grip displacement found with the reaction {F:.6g} (last {f:.6g} at u = {self.u:.6g})")
 
-    def ratios(self):
-        """Load ratios of the active springs (slot order)."""
-        arrays = self.calc.arrays
-        S_p, L_p = self.calc.spring_tensions(self.atoms)
-        return self.strengths.load_ratio(S_p, L_p, arrays.L0_p, self.strengths.threshold_p[arrays.active_table])
-
-    def _level(self):
+    def level(self):
         """The control value applied now: u, or the force held."""
         return self.u if self.loading.control == "displacement" else self.load
+
+    def carries(self, label_n):
+        return joined(label_n, self.loading.grip_n, self.loading.base_n)
+
+    def shortcut(self, touched_n):
+        """Removing springs between held nodes makes no fragment and loosens no node, so the
+        component search is skipped then while a spring still joins the grips directly."""
+        arrays, grip, base = self.calc.arrays, self.loading.grip_n, self.loading.base_n
+        a_p, b_p = arrays.a_p, arrays.b_p
+        return bool(np.any((grip[a_p] & base[b_p]) | (base[a_p] & grip[b_p])))
 
     def _apply(self, level, relaxed=True):
         return self.relax(level) if self.loading.control == "displacement" else self.hold_force(level, relaxed)
@@ -159,71 +134,12 @@ class FractureRun:
     def _next_level(self, r_max):
         """Raise the load until the most loaded spring reaches its strength (module docstring)."""
         self.avalanche += 1
-        self._apply(self._level() / r_max)
+        self._apply(self.level() / r_max)
         for _ in range(50):
             r_max = float(self.ratios().max())
             if (self.scaling == "linear" and r_max >= 1.0 - LINEAR_SLACK) or abs(r_max - 1.0) < self.ratio_tolerance:
                 break
-            self._apply(self._level() / r_max)
-
-    def _record(self, slots, kind, ratio_s, x_n3):
-        arrays = self.calc.arrays
-        table = arrays.active_table[slots].copy()
-        a_s, b_s = arrays.a_p[slots].copy(), arrays.b_p[slots].copy()
-        d_s3 = x_n3[b_s] - x_n3[a_s]
-        u_s3 = d_s3 / np.linalg.norm(d_s3, axis=1)[:, None]
-        for i, t in enumerate(table.tolist()):
-            row = {"step": len(self.rows), "avalanche": max(self.avalanche, 0), "control": self._level(), "load": self.load,
-                       "spring": t, "a": int(a_s[i]), "b": int(b_s[i]), "ux": float(u_s3[i, 0]), "uy": float(u_s3[i, 1]),
-                       "uz": float(u_s3[i, 2]), "ratio": float(ratio_s[i]), "kind": kind}
-            self.rows.append(row)
-            if self.history is not None:
-                self.history.append(row)
-        if kind == "break":
-            self.broken.extend(table.tolist())
-        self.calc.remove_springs(table)
-
-    def _direct_link(self):
-        """True if an active spring joins a grip node to a base node directly."""
-        arrays, grip, base = self.calc.arrays, self.loading.grip_n, self.loading.base_n
-        a_p, b_p = arrays.a_p, arrays.b_p
-        return bool(np.any((grip[a_p] & base[b_p]) | (base[a_p] & grip[b_p])))
-
-    def _detach(self, touched_n):
-        """Hold fragments and loose nodes and take their springs out; False once the load path is cut.
-
-        Removing springs between held nodes makes no fragment and loosens no node, so the
-        component search is skipped then while a spring still joins the grips directly."""
-        arrays, x_n3, n = self.calc.arrays, self.atoms.positions, len(self.atoms)
-        pinned_n = self.held_n | self.out_n
-        if pinned_n[touched_n].all() and self._direct_link():
-            return True
-        while True:
-            _, label_n = components(n, arrays.a_p, arrays.b_p)
-            piece_n = np.isin(label_n, fragments(label_n, pinned_n))
-            check_n = np.zeros(n, bool)
-            check_n[touched_n] = True
-            check_n &= ~(pinned_n | piece_n)
-            loose = (loose_nodes(x_n3, arrays.a_p, arrays.b_p, check_n, allowed_projectors(self.atoms))
-                     if check_n.any() else np.zeros(0, np.int64))
-            degree_n = np.bincount(arrays.a_p, minlength=n) + np.bincount(arrays.b_p, minlength=n)
-            take_n = piece_n & (degree_n > 0)
-            if take_n.any():
-                self.fragment_sizes.append(int(np.count_nonzero(take_n)))
-            self.out_n |= piece_n
-            if not take_n.any() and loose.size == 0:
-                break
-            loose_n = np.zeros(n, bool)
-            loose_n[loose] = True
-            for kind, nodes_n in (("fragment", take_n), ("loose", loose_n)):
-                slots = np.flatnonzero(nodes_n[arrays.a_p] | nodes_n[arrays.b_p])
-                if slots.size:
-                    touched_n = np.concatenate([touched_n, arrays.a_p[slots], arrays.b_p[slots]])
-                    self._record(slots, kind, np.zeros(slots.size), x_n3)
-            self.out_n |= loose_n
-            pinned_n = self.held_n | self.out_n
-        self._constrain()
-        return joined(label_n, self.loading.grip_n, self.loading.base_n)
+            self._apply(self.level() / r_max)
 
     def _break(self, r_s, after_level):
         """Break per the protocol; False once the load path is cut."""
@@ -233,17 +149,13 @@ class FractureRun:
                 slots = np.array([int(np.argmax(r_s))])
         else:
             slots = np.flatnonzero(r_s >= 1.0)
-        slots = slots[: self.max_breaks - len(self.broken)]
-        arrays = self.calc.arrays
-        touched = np.concatenate([arrays.a_p[slots], arrays.b_p[slots]])
-        self._record(slots, "break", r_s[slots], self.atoms.positions)
-        return self._detach(touched)
+        return self.break_slots(slots, r_s)
 
     def run(self) -> FractureResult:
         """Load to failure; the FractureResult (status in ``STATUSES``)."""
         status, reason = None, ""
         try:
-            if not self._detach(np.arange(len(self.atoms))):  # loose nodes and pieces of the specimen as built
+            if not self.detach(np.arange(len(self.atoms))):  # loose nodes and pieces of the specimen as built
                 raise FractureError("the grips are not joined by springs: nothing carries the load")
             self.relax(self.first_u)
             r_s = self.ratios()
@@ -260,7 +172,7 @@ class FractureRun:
                 if not self._break(r_s, after_level):
                     status, reason = "separated", "no spring path joins the grips"
                     break
-                self._apply(self._level(), relaxed=False)
+                self._apply(self.level(), relaxed=False)
                 peak = max(peak, self.load)
                 if len(self.broken) >= self.max_breaks:
                     status, reason = "budget", f"{self.max_breaks} breaks"
@@ -279,14 +191,3 @@ class FractureRun:
         curve = np.array(self.curve, float).reshape(-1, 2)
         return FractureResult(self.rows, curve[:, 0], curve[:, 1], status, reason, self.fragment_sizes,
                               self.relaxations, self.newton_steps, np.array(self.broken, np.int64))
-
-    def damage_n(self) -> np.ndarray:
-        """Per node: the fraction of its springs that broke (0 intact, 1 all broken)."""
-        n = len(self.atoms)
-        broken = np.asarray(self.broken, np.int64)
-        pairs = self.springs.pairs_p2[broken]
-        count_n = np.bincount(pairs[:, 0], minlength=n) + np.bincount(pairs[:, 1], minlength=n)
-        degree_n = self.springs.degree_n
-        return np.divide(count_n, degree_n, out=np.zeros(n), where=degree_n > 0)
-
-
