@@ -223,7 +223,8 @@ def test_D_near_its_upper_limit_is_answered_by_the_direct_solve(cell_net):
     for D in (0.9999, 0.99999):
         atoms = cell_net.make_atoms(constrained=False)
         atoms.calc = MSMCalculator(springs, D=D)
-        with pytest.raises(policy.NotConvergedError, match="BiCGSTAB reached relative residual"):
+        # BiCGSTAB's own stop or the policy's residual check (which one depends on the rounding: numba, numpy)
+        with pytest.raises(policy.NotConvergedError, match=r"relative residual [-+.e\d]+ after \d+ iterations"):
             elastic_tensor(atoms, solver="iterative")
         result = elastic_tensor(atoms, solver="auto")
         assert result.solver == "direct" and result.stable
