@@ -100,6 +100,22 @@ class ActiveSprings(SpringArrays):
                 self._kl2_n[n] = self._kl2_n[n] - kl2 if left > 0 else 0.0
         self._refresh()
 
+    def set_rest_lengths(self, L0_t):
+        """Rest lengths per table spring (``L0_t``, table order, > 0): the active springs take theirs,
+        and sum k L0^2 of every node is summed again over its survivors (a shrinkage, a swelling)."""
+        L0_t = np.asarray(L0_t, dtype=np.float64)
+        if L0_t.shape != self.slot_p.shape or not (np.all(np.isfinite(L0_t)) and np.all(L0_t > 0)):
+            raise ValueError(f"rest lengths must be {self.slot_p.size} finite positive numbers (got shape {L0_t.shape}, "
+                             f"smallest {float(np.min(L0_t)) if L0_t.size else 'none'})")
+        m = self.n_active
+        buffers = self._buffers
+        buffers["L0_p"][:m] = L0_t[self.table_p[:m]]
+        buffers["inv_L0_p"][:m] = 1.0 / buffers["L0_p"][:m]
+        kl2_p = buffers["k_p"][:m] * buffers["L0_p"][:m] ** 2
+        n = self._kl2_n.size
+        self._kl2_n[:] = np.bincount(buffers["a_p"][:m], kl2_p, n) + np.bincount(buffers["b_p"][:m], kl2_p, n)
+        self._refresh()
+
     def in_table_order(self, values_p, fill=0.0) -> np.ndarray:
         """Per-slot ``values_p`` (length n_active) as a table-order array, ``fill`` at removed springs."""
         out = np.full(self.slot_p.size, fill, dtype=np.asarray(values_p).dtype)
@@ -129,4 +145,10 @@ class BreakingCalculator(MSMCalculator):
     def remove_springs(self, table_p):
         """Remove springs (table indices) and drop the results: the next call evaluates the survivors."""
         self.arrays.remove(table_p)
+        self.reset()
+
+    def set_rest_lengths(self, L0_t):
+        """Give the springs the rest lengths ``L0_t`` (table order; ``ActiveSprings.set_rest_lengths``)
+        and drop the results."""
+        self.arrays.set_rest_lengths(L0_t)
         self.reset()

@@ -84,3 +84,28 @@ def test_a_collapse_after_removals_names_the_table_spring(block):
     atoms.positions[b] = atoms.positions[a] + 1e-3 * (atoms.positions[b] - atoms.positions[a])
     with pytest.raises(SpringCollapseError, match=rf"spring {last} \(nodes \({a}, {b}\)\) has collapsed"):
         atoms.get_forces()
+
+
+@pytest.mark.parametrize("D", [0.0, 0.4])
+def test_new_rest_lengths_match_a_fresh_table_with_them(block, D):
+    """Shrinkage after removals: the compacted arrays with new rest lengths give the forces of a fresh
+    reduced table built with those rest lengths (sum k L0^2 summed again over the survivors)."""
+    net, springs, x_n3 = block
+    arrays = ActiveSprings(springs, D)
+    removed = np.random.default_rng(3).choice(len(springs), size=len(springs) // 4, replace=False)
+    arrays.remove(removed)
+    L0_t = springs.rest_length_p * np.random.default_rng(4).uniform(0.97, 1.0, len(springs))
+    arrays.set_rest_lengths(L0_t)
+    keep_p = np.ones(len(springs), bool)
+    keep_p[removed] = False
+    fresh = SpringArrays(SpringTable(springs.pairs_p2[keep_p], springs.stiffness_p[keep_p], L0_t[keep_p],
+                                     n_nodes=springs.n_nodes), D)
+    np.testing.assert_allclose(arrays.kl2_sum_n, fresh.kl2_sum_n, rtol=1e-12)
+    np.testing.assert_allclose(KernelPass(x_n3, arrays).forces, KernelPass(x_n3, fresh).forces, rtol=1e-12, atol=1e-11)
+    with pytest.raises(ValueError, match="finite positive"):
+        arrays.set_rest_lengths(np.where(np.arange(len(springs)) == 5, -1.0, L0_t))
+    atoms = net.make_atoms(constrained=False)
+    atoms.calc = calc = BreakingCalculator(springs, D=D)
+    atoms.get_forces()
+    calc.set_rest_lengths(L0_t)
+    assert calc.results == {}  # the results were dropped
