@@ -16,6 +16,9 @@ and Sih's maximum-tangential-stress prediction for a crack inclined at beta from
 orientation under uniaxial tension, K_II / K_I = tan beta (infinite plate):
 theta_0 = 2 arctan[(1 - sqrt(1 + 8 tan^2 beta)) / (4 tan beta)], given as |theta_0|.
 
+``planar_anisotropy``: the same number for a top-view pattern (a shrinking slab): local crack
+lines in x-y against the lattice's in-plane axes and diagonals.
+
 ``burst_exponent(sizes)``: the slope of the burst-size distribution D(Delta) on logarithmic
 bins (counts over bin width, weighted least squares with Poisson errors), with its error.
 """
@@ -67,6 +70,30 @@ def local_normals(midpoints_s3, radius, least=5) -> np.ndarray:
             c_k3 = midpoints_s3[near] - midpoints_s3[near].mean(axis=0)
             normals.append(np.linalg.eigh(c_k3.T @ c_k3)[1][:, 0])
     return np.array(normals).reshape(-1, 3)
+
+
+def planar_anisotropy(midpoints_s3, radius, angle_deg=0.0, half_angle_deg=10.0, least=5, elongation=2.0):
+    """(A, its isotropic sampling error, directions used) of a top-view crack pattern: at each broken
+    spring's midpoint the x-y principal axis of the midpoints within ``radius`` (where at least
+    ``least`` lie and the spread along it is ``elongation`` times that across: a crack line, not a
+    blob), against the lattice's in-plane directions (its x and y axes and diagonals, turned by
+    ``angle_deg``): A = (f - f0) / (1 - f0) with f the fraction within ``half_angle_deg`` of one
+    of them and f0 = 4 (2 half_angle) / 180 that of isotropic lines; NaNs without lines."""
+    xy_s2 = np.asarray(midpoints_s3, float)[:, :2]
+    tree = cKDTree(xy_s2)
+    angles = []
+    for near in tree.query_ball_point(xy_s2, radius):
+        if len(near) >= least:
+            c_k2 = xy_s2[near] - xy_s2[near].mean(axis=0)
+            w, v = np.linalg.eigh(c_k2.T @ c_k2)
+            if w[1] >= elongation**2 * max(w[0], 1e-300):
+                angles.append(np.degrees(np.arctan2(v[1, 1], v[0, 1])))
+    if not angles:
+        return float("nan"), float("nan"), 0
+    off = np.mod(np.asarray(angles) - angle_deg, 45.0)  # four lattice lines per 180 degrees
+    f = float(np.mean(np.minimum(off, 45.0 - off) <= half_angle_deg))
+    f0 = 4.0 * 2.0 * half_angle_deg / 180.0
+    return (f - f0) / (1.0 - f0), float(np.sqrt(f0 * (1.0 - f0) / len(angles)) / (1.0 - f0)), len(angles)
 
 
 def mts_kink_angle(beta_deg) -> float:
