@@ -6,6 +6,8 @@
            of three sizes, several seeds: peak stress and the avalanche-size distribution
   figure2  the inclined-notch test on the cubic lattice and the random network (anisotropy,
            kink angle against the MTS prediction), several seeds and two nu
+  shrinkage  the shrinkage scene (a slab on a held substrate, a moving front) on the turned
+           lattice and the random network, several seeds: crack count and spacing, anisotropy
 
 Prints markdown tables; ``--json`` writes the numbers too.  Run from the repository root:
 ``python benchmarks/fracture_checks.py bundle --fibres 5000 --seeds 4``.
@@ -18,6 +20,7 @@ import time
 import numpy as np
 
 FIGURE2 = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "examples", "scenes", "figure2.toml")
+SHRINKAGE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "examples", "scenes", "shrinkage.toml")
 
 from ase_msm.analysis.fracture.cracks import (
     anisotropy,
@@ -108,8 +111,8 @@ def figure2(args):
     from ase_msm.scenes import load_scene, run_scene
 
     rows, folder = [], tempfile.mkdtemp(prefix="figure2-")
-    lx, ly, lz = args.size
-    print(f"lattice turned {args.lattice_angle} degrees about z; notch {args.angle} degrees; box {args.size}")
+    lx, ly, lz = args.size or (8.0, 4.0, 2.0)
+    print(f"lattice turned {args.lattice_angle} degrees about z; notch {args.angle} degrees; box {(lx, ly, lz)}")
     print("| network | nu | seed | springs | breaks | status | peak (eV/Å) | A directions | A local normals | plane normal to axis (deg) | "
           "kink (deg) | MTS (deg) | CPU s |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
@@ -140,6 +143,44 @@ def figure2(args):
     return rows
 
 
+def shrinkage(args):
+    """The shrinkage scene (examples/scenes/shrinkage.toml) per network kind and seed (the random
+    network's and the strengths'), in its own box and front unless ``--size`` is given."""
+    import tempfile
+
+    from ase_msm.scenes import load_scene, run_scene
+
+    rows, folder = [], tempfile.mkdtemp(prefix="shrinkage-")
+    box = args.size or "of the scene"
+    print(f"scene {os.path.relpath(SHRINKAGE)}; box {box}; pattern PNGs in {folder}")
+    print("| network | seed | springs | breaks | status | largest ratio | cracks across | spacing (Å) | spacing / thickness "
+          "| A directions | A crack lines (lines) | CPU s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for kind in ("lattice", "random"):
+        for seed in range(1, args.seeds + 1):
+            overrides = ["sweep={}", f"network.kind='{kind}'", f"network.seed={seed}", f"fracture.seed={seed}",
+                         f"files.prefix='{folder}/{kind}_{seed}'"]
+            if args.size:
+                lx, ly, lz = args.size
+                overrides += [f"network.box=[{lx}, {ly}, {lz}]", f"network.shape=[{int(2 * lx)}, {int(2 * ly)}, {int(2 * lz)}]"]
+            _, scene = load_scene(SHRINKAGE, overrides)
+            t0 = time.process_time()
+            m = run_scene(scene, overwrite=True)["metrics"]["shrinkage"]
+            r = dict(kind=kind, seed=seed, cpu=time.process_time() - t0,
+                     **{k: v for k, v in m.items() if not isinstance(v, (list, dict))})
+            rows.append(r)
+
+            def num(key, fmt=".3f"):
+                return "-" if r.get(key) is None else format(r[key], fmt)
+
+            lines = (f"{num('line_anisotropy')} +- {num('line_anisotropy_error')} ({r['lines']})" if r["lines"]
+                     else "no lines")
+            print(f"| {kind} | {seed} | {r['springs']} | {r['breaks']} | {r['status']} | {r['max_ratio']:.2f} | "
+                  f"{r['crack_count']:.2f} | {num('crack_spacing', '.2f')} | {num('spacing_over_thickness', '.2f')} | "
+                  f"{num('anisotropy')} +- {num('anisotropy_error')} | {lines} | {r['cpu']:.0f} |", flush=True)
+    return rows
+
+
 def size(args):
     rows = []
     print("| box | seed | springs | breaks | status | peak stress (eV/Å^3) | largest avalanche | CPU s |")
@@ -165,7 +206,7 @@ def size(args):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("check", choices=("bundle", "size", "figure2"))
+    parser.add_argument("check", choices=("bundle", "size", "figure2", "shrinkage"))
     parser.add_argument("--fibres", type=int, default=5000)
     parser.add_argument("--largest", type=int, default=200, help="the bundle fit's largest burst size")
     parser.add_argument("--seeds", type=int, default=3)
@@ -173,14 +214,15 @@ def main():
     parser.add_argument("--angle", type=float, default=30.0, help="notch angle from the mode I orientation (deg)")
     parser.add_argument("--lattice-angle", type=float, default=22.5,
                         help="figure2: the lattice turned about z against the load (deg; the axes of the measures too)")
-    parser.add_argument("--size", type=float, nargs=3, default=[8.0, 4.0, 2.0])
+    parser.add_argument("--size", type=float, nargs=3, default=None,
+                        help="the box (figure2: default 8 4 2; shrinkage: default the scene's)")
     parser.add_argument("--scales", type=float, nargs="+", default=[4.0, 5.0, 6.0])
     parser.add_argument("--json", help="also write the numbers to this file (not over an existing one)")
     args = parser.parse_args()
     if args.json and os.path.exists(args.json):
         parser.error(f"--json {args.json} exists")
     print(f"threads: OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}, load average {os.getloadavg()[0]:.1f}")
-    out = {"bundle": bundle, "size": size, "figure2": figure2}[args.check](args)
+    out = {"bundle": bundle, "size": size, "figure2": figure2, "shrinkage": shrinkage}[args.check](args)
     if args.json:
         with open(args.json, "w") as handle:
             json.dump(out, handle, indent=1, default=float)

@@ -27,7 +27,8 @@ def break_order_p(n_springs, broken_p) -> np.ndarray:
     return order_p
 
 
-def _save(fig, path, overwrite):
+def save_figure(fig, path, overwrite):
+    """Write a matplotlib figure atomically in the format of ``path``'s suffix, then close it."""
     import matplotlib.pyplot as plt
 
     suffix = str(path).rsplit(".", 1)[-1].lower()
@@ -37,8 +38,9 @@ def _save(fig, path, overwrite):
     return str(path)
 
 
-def plot_crack(path: PathLike, positions_n3, pairs_p2, broken_p, title="", overwrite=False) -> str:
-    """The crack pattern: broken springs (x-y projection) coloured by break order."""
+def plot_crack(path: PathLike, positions_n3, pairs_p2, broken_p, title="", overwrite=False,
+               xlabel="x (Å, pulled)") -> str:
+    """The crack pattern: broken springs (x-y projection, a top view) coloured by break order."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -55,10 +57,10 @@ def plot_crack(path: PathLike, positions_n3, pairs_p2, broken_p, title="", overw
         ax.add_collection(lines)
         fig.colorbar(lines, ax=ax, label="break order")
     ax.set_aspect("equal")
-    ax.set_xlabel("x (Å, pulled)")
+    ax.set_xlabel(xlabel)
     ax.set_ylabel("y (Å)")
     ax.set_title(title)
-    return _save(fig, path, overwrite)
+    return save_figure(fig, path, overwrite)
 
 
 def plot_load_curve(path: PathLike, control, load, break_control=(), break_load=(), xlabel="grip displacement (Å)",
@@ -77,7 +79,7 @@ def plot_load_curve(path: PathLike, control, load, break_control=(), break_load=
     ax.set_xlabel(xlabel)
     ax.set_ylabel("load (eV/Å)")
     ax.set_title(title)
-    return _save(fig, path, overwrite)
+    return save_figure(fig, path, overwrite)
 
 
 def damage_frame(atoms, damage_n):

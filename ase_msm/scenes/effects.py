@@ -27,6 +27,7 @@ from ..static.newton import MSMNewton, curvature_scale
 from ..tuning.registry import VARIANTS
 from . import writers
 from .fracture_effect import fracture_test
+from .shrinkage_effect import shrinkage_test
 from .outputs import OUTPUTS, loaded
 from .spec import SceneError, material_of
 
@@ -243,6 +244,7 @@ EFFECTS = {e.name: e for e in (
     Effect("spring_vtk", lambda ctx: writers.spring_vtk(ctx.atoms, ctx.scaled_positions, ctx.paths["spring_vtk"],
                                                         ctx.overwrite), 0.5),
     Effect("fracture", fracture_test, 0.0),  # seconds per break and breaks: plan.fracture_seconds
+    Effect("shrinkage", shrinkage_test, 0.0),  # plan.shrinkage_seconds
     Effect("trajectory", lambda ctx: writers.write_trajectory(
         ctx.paths["trajectory"], ctx.scaled_frame, springview.result_frame(ctx.atoms), overwrite=ctx.overwrite), 0.03),
 )}

@@ -64,23 +64,30 @@ def _shape(ctx, run, result, table, depth):
     return out
 
 
-def fracture_test(ctx):
-    """Run the test, write its files, return its metrics (module docstring)."""
+def breaking_setup(ctx, table):
+    """What a breaking test takes from the scene: (strengths drawn per [fracture], the dispersion,
+    the damage frames' list, the ``on_state`` that fills it every ``fracture.frames`` breaks)."""
     spec = ctx.scene.fracture
-    csv_path, json_path, crack_png, load_png, damage_path, vtp_path, data_path, dump_path = ctx.paths["fracture"]
-    atoms, table, loading, depth = _specimen(ctx)
     try:
         strengths = Strengths.draw(table, spec.strength, spec.distribution, spec.width, spec.modulus, spec.seed,
                                    spec.criterion, spec.compression)
     except ValueError as error:
         raise SceneError(f"[fracture]: {error}") from error
-    D = ctx.D if ctx.D is not None else ctx.material.D
     frames = []
 
     def on_state(run):
         if spec.frames and len(run.broken) >= spec.frames * (len(frames) + 1):
             frames.append(fractureview.damage_frame(run.atoms, run.damage_n()))
 
+    return strengths, (ctx.D if ctx.D is not None else ctx.material.D), frames, on_state
+
+
+def fracture_test(ctx):
+    """Run the test, write its files, return its metrics (module docstring)."""
+    spec = ctx.scene.fracture
+    csv_path, json_path, crack_png, load_png, damage_path, vtp_path, data_path, dump_path = ctx.paths["fracture"]
+    atoms, table, loading, depth = _specimen(ctx)
+    strengths, D, frames, on_state = breaking_setup(ctx, table)
     with HistoryFile(csv_path, ctx.overwrite) as history:
         try:
             run = FractureRun(atoms, table, strengths, D, loading, spec.protocol, spec.scaling,

@@ -123,6 +123,12 @@ OUTPUTS = {o.name: o for o in (
            ("fracture",), lambda ctx: ctx.values["fracture"], own_load=True,
            files=("_breaks.csv", "_breaks.json", "_crack.png", "_load.png", "_damage.extxyz", "_broken.vtp",
                   "_broken.data", "_broken.dump")),
+    Output("shrinkage", "a slab on a held substrate cracked by a moving shrinkage front ([shrinkage], strengths "
+           "from [fracture]): crack count and spacing against the front position, pattern anisotropy; history, "
+           "top-view pattern and count PNGs, damage frames, broken springs (VTK; LAMMPS data + dump)",
+           ("shrinkage",), lambda ctx: ctx.values["shrinkage"], own_load=True,
+           files=("_shrinkage.csv", "_shrinkage.json", "_pattern.png", "_cracks.png", "_shrinkage.extxyz",
+                  "_shrinkage.vtp", "_shrinkage.data", "_shrinkage.dump")),
     Output("elastic", "the 6 x 6 elastic tensor of the periodic network, affine and relaxed, and its moduli",
            ("elastic",), lambda ctx: ctx.values["elastic"], unloaded=True, periodic=True),
 )}

@@ -149,6 +149,18 @@ def fracture_seconds(scene, springs):
     return FRACTURE_SECONDS_PER_SPRING * springs * breaks * dispersive
 
 
+SHRINKAGE_BREAK_FRACTION = 0.1  # breaks per spring as a front crosses a slab (8-10 %: docs/fracture.md)
+SHRINKAGE_SECONDS_PER_SPRING = 1.7e-6  # per break and spring (a thin slab relaxes in few Krylov iterations)
+
+
+def shrinkage_seconds(scene, springs):
+    """The shrinkage test: breaks (a fraction of the springs, or ``max_breaks``) times seconds per break."""
+    breaks = SHRINKAGE_BREAK_FRACTION * springs
+    if scene.fracture.max_breaks:
+        breaks = min(breaks, scene.fracture.max_breaks)
+    return SHRINKAGE_SECONDS_PER_SPRING * springs * breaks
+
+
 def estimate(scene, seen=None):
     """[(effect, CPU seconds)]: the cube's figures scaled by the spring count (``Effect.base`` does
     not scale: the Hardy line's, a plot's) and by this machine's speed now (``machine_speed``);
@@ -171,6 +183,8 @@ def estimate(scene, seen=None):
             seconds = EFFECTS[name].base + EFFECTS[name].seconds * scale ** NETWORK_GROWTH
         elif name == "fracture":
             seconds = fracture_seconds(scene, springs)
+        elif name == "shrinkage":
+            seconds = shrinkage_seconds(scene, springs)
         else:
             seconds = EFFECTS[name].base + EFFECTS[name].seconds * scale
         rows.append((name, max(seconds, MIN_EFFECT_SECONDS) * speed))

@@ -80,6 +80,14 @@ class FractureSpec:  # the fracture output's test (ase_msm.analysis.fracture; do
 
 
 @dataclass
+class ShrinkageSpec:  # the shrinkage output's front (ase_msm.analysis.fracture.shrinkage; docs/fracture.md)
+    strain: float = 0.011  # the shrinkage behind the front, in (0, 0.5)
+    front_width: float = 1.0  # the shrinkage ramps up over this length behind the front (Å)
+    steps: int = 24  # front positions from x = 0 to x = L + front_width
+    substrate: float = 0.46  # nodes less than this above the lowest node are held: the substrate (Å)
+
+
+@dataclass
 class FilesSpec:
     prefix: str = "scene"
     slab: float = 1.0  # spring_forces: thickness of the slab through the middle (z), in Angstrom
@@ -124,7 +132,10 @@ class Scene:
         ``memory_gb``: the peak memory allowed (0: the machine's free memory).
     fracture : FractureSpec
         The fracture output's test: criterion, strength distribution, protocol, control,
-        notch, budget (``ase_msm.analysis.fracture``; docs/fracture.md).
+        notch, budget (``ase_msm.analysis.fracture``; docs/fracture.md); the strengths and
+        protocol of the shrinkage output too.
+    shrinkage : ShrinkageSpec
+        The shrinkage output's front: strain, front width, steps, substrate layer.
     sweep : dict
         {"dotted.key": [values]}: a grid of scenes (``run_sweep``).
     """
@@ -140,6 +151,7 @@ class Scene:
     files: FilesSpec = field(default_factory=FilesSpec)
     limits: LimitsSpec = field(default_factory=LimitsSpec)
     fracture: FractureSpec = field(default_factory=FractureSpec)
+    shrinkage: ShrinkageSpec = field(default_factory=ShrinkageSpec)
     sweep: dict = field(default_factory=dict)
 
     def to_dict(self):
@@ -151,7 +163,7 @@ class Scene:
 
 SECTIONS = {"network": NetworkSpec, "material": MaterialSpec, "stiffness": StiffnessSpec, "load": LoadSpec,
             "solver": SolverSpec, "hardy": HardySpec, "files": FilesSpec, "limits": LimitsSpec,
-            "fracture": FractureSpec}
+            "fracture": FractureSpec, "shrinkage": ShrinkageSpec}
 
 
 def toml_value(value):

@@ -57,8 +57,10 @@ CHOICES = {"network.kind": ("random", "lattice", "file"), "stiffness.variant": V
            "fracture.control": CONTROLS, "fracture.scaling": SCALINGS, "fracture.pull": ("tension", "compression")}
 POSITIVE = ("network.min_dist", "network.cutoff", "network.max_rejections", "network.spacing", "material.K",
             "solver.fmax", "solver.max_steps", "hardy.radius", "hardy.points", "files.slab",
-            "fracture.strength", "fracture.modulus")
-RANGES = {"fracture.width": (0.0, 2.0), "fracture.notch_depth": (0.0, 1.0), "fracture.drop_fraction": (0.0, 1.0)}  # [lo, hi)
+            "fracture.strength", "fracture.modulus", "shrinkage.strain", "shrinkage.front_width", "shrinkage.steps",
+            "shrinkage.substrate")
+RANGES = {"fracture.width": (0.0, 2.0), "fracture.notch_depth": (0.0, 1.0), "fracture.drop_fraction": (0.0, 1.0),
+          "shrinkage.strain": (0.0, 0.5)}  # [lo, hi)
 
 
 def _fail(source, key, value, reason):
@@ -182,6 +184,9 @@ def _check_scene(scene, source):
               f"has none (it takes {', '.join(UNLOADED)})")
     if "fracture" in scene.outputs:
         _check_fracture(scene, source)
+    if "shrinkage" in scene.outputs and scene.network.pbc:
+        _fail(source, "network.pbc", True, "the shrinkage output holds a slab on its substrate at z = 0; a periodic "
+              "network has no bottom face")
     if not -1.0 < scene.load.strain < 1.0:
         _fail(source, "load.strain", scene.load.strain, "must lie in (-1, 1)")
     if scene.network.kind == "file" and not scene.network.path:
