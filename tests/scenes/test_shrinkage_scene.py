@@ -67,3 +67,25 @@ def test_the_cli_run_puts_the_shrinkage_history_in_the_row(tmp_path, monkeypatch
     with pytest.raises(SystemExit) as exit_info:
         main(["run", str(path), "--set", "shrinkage.strain=0.7"])
     assert exit_info.value.code == 2
+
+
+def test_an_interrupted_shrinkage_keeps_its_history_in_file_and_row(tmp_path, monkeypatch):
+    import ase_msm.analysis.fracture.shrinkage as shrinkage
+
+    monkeypatch.chdir(tmp_path)
+    original, calls = shrinkage.ShrinkageRun.relax_free, []
+
+    def relax_free(self):
+        calls.append(1)
+        if len(calls) == 12:
+            raise KeyboardInterrupt  # Ctrl-C in the middle of a relaxation
+        return original(self)
+
+    monkeypatch.setattr(shrinkage.ShrinkageRun, "relax_free", relax_free)
+    path = tmp_path / "film.toml"
+    path.write_text(scene_from_dict(TINY).to_toml())
+    assert main(["run", str(path), "--db", "film.db"]) == 0
+    row = next(connect("film.db").select())
+    assert row.shrinkage_status == "interrupted"
+    rows = read_history("film_shrinkage.csv")
+    assert 0 < len(rows) == row.data["arrays"]["shrinkage_history_spring"].size == row.shrinkage_breaks
