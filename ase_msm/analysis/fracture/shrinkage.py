@@ -156,8 +156,10 @@ class ShrinkageRun(BreakingRun):
         return int(crack_crossings(self.broken_midpoints(), line, self.band, self.gap).size)
 
     def final_pattern(self):
-        """(mean count, mean spacing) over lines every band across the slab (``pattern``)."""
-        x0, x1 = self.reference_n3[:, 0].min() + self.band, self.reference_n3[:, 0].max() - self.band
+        """(mean count, mean spacing) over lines every two bands across the dried slab (``pattern``): up to
+        a front width behind the front, where the run ended."""
+        x0 = self.reference_n3[:, 0].min() + self.band
+        x1 = min(self.reference_n3[:, 0].max() - self.band, self.front - self.front_width)
         lines = np.arange(x0, x1 + 1e-12, 2.0 * self.band)
         return pattern(self.broken_midpoints(), lines, self.band, self.gap)
 
