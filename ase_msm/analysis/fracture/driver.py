@@ -55,18 +55,12 @@ class FractureRun(BreakingRun):
         The table, its ``model.strengths.Strengths``, the dispersion, a ``Loading``.
     protocol, scaling : str
         "weakest" or "all"; "linear" or "solve".
-    max_breaks : int or None
-        The break budget (None: every spring).
     drop_fraction : float
         Stop once the reaction falls below this fraction of its peak (0: never).
     first_strain : float
         The probe: a first grip displacement of this fraction of the specimen's extent.
-    fmax : float or None
-        MSMNewton's force tolerance (None: 1e-10 of the mean k L0).
-    history : HistoryFile or None
-        Rows are appended as they happen.
-    on_state : callable or None
-        Called as ``on_state(run)`` after every relaxed state (trajectory frames).
+    max_breaks, fmax, history, on_state
+        As ``breaking.BreakingRun``'s (the budget, MSMNewton's tolerance, the rows' file, a callback).
     """
 
     def __init__(self, atoms, springs, strengths, D, loading, protocol="weakest", scaling="linear", max_breaks=None,
