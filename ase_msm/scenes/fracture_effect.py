@@ -82,6 +82,22 @@ def breaking_setup(ctx, table):
     return strengths, (ctx.D if ctx.D is not None else ctx.material.D), frames, on_state
 
 
+def db_history(rows):
+    """The history rows as arrays, the kinds as numbers (``KINDS``), for the JSON and the ase.db row."""
+    arrays = history_arrays(rows)
+    arrays["kind"] = np.array([KINDS.index(k) for k in arrays["kind"]], np.int64)
+    return arrays
+
+
+def write_broken_files(ctx, run, table, broken_p, frames, damage_path, vtp_path, data_path, dump_path):
+    """The last damage frame joins ``frames``; the frames, and every spring with its break order (VTK,
+    LAMMPS data + dump), are written."""
+    frames.append(fractureview.damage_frame(run.atoms, run.damage_n()))
+    write_frames(damage_path, frames, "extxyz", ctx.overwrite)
+    fractureview.write_broken_vtp(vtp_path, run.atoms, table, broken_p, ctx.overwrite)
+    fractureview.write_broken_lammps(data_path, dump_path, run.atoms, table, broken_p, ctx.overwrite)
+
+
 def fracture_test(ctx):
     """Run the test, write its files, return its metrics (module docstring)."""
     spec = ctx.scene.fracture
@@ -95,9 +111,7 @@ def fracture_test(ctx):
             result = run.run()
         except FractureError as error:
             raise SceneError(f"outputs fracture: {error}") from error
-    frames.append(fractureview.damage_frame(run.atoms, run.damage_n()))
-    arrays = history_arrays(result.rows)
-    arrays["kind"] = np.array([KINDS.index(k) for k in arrays["kind"]], np.int64)  # numbers for ase.db
+    arrays = db_history(result.rows)
     peak_load, peak_control = result.peak
     metrics = dict(status=result.status, reason=result.reason, peak_load=peak_load, peak_control=peak_control,
                    peak_stress=peak_load / float(ctx.network.box[1] * ctx.network.box[2]), work=result.work(),
@@ -119,9 +133,7 @@ def fracture_test(ctx):
                                  [r["control"] for r in breaks] if spec.control == "displacement" else (),
                                  [r["load"] for r in breaks] if spec.control == "displacement" else (),
                                  xlabel, title, ctx.overwrite)
-    write_frames(damage_path, frames, "extxyz", ctx.overwrite)
-    fractureview.write_broken_vtp(vtp_path, run.atoms, table, result.broken_p, ctx.overwrite)
-    fractureview.write_broken_lammps(data_path, dump_path, run.atoms, table, result.broken_p, ctx.overwrite)
+    write_broken_files(ctx, run, table, result.broken_p, frames, damage_path, vtp_path, data_path, dump_path)
     metrics.update(files=list(ctx.paths["fracture"]), frames=len(frames),
                    history={k: v.tolist() for k, v in arrays.items()}, control_curve=result.control.tolist(),
                    load_curve=result.load.tolist(), threshold_p=strengths.threshold_p.tolist())

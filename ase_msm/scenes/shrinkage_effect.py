@@ -15,12 +15,12 @@ import numpy as np
 
 from ..analysis.fracture.cracks import LATTICE_DIRECTIONS, anisotropy, planar_anisotropy
 from ..analysis.fracture.driver import FractureError
-from ..analysis.fracture.history import KINDS, HistoryFile, history_arrays
+from ..analysis.fracture.history import KINDS, HistoryFile
 from ..analysis.fracture.shrinkage import ShrinkageRun
-from ..base.atomic import write_atomically, write_frames
+from ..base.atomic import write_atomically
 from ..io import fractureview
 from ..model.network import rotated_lattice_directions
-from .fracture_effect import breaking_setup
+from .fracture_effect import breaking_setup, db_history, write_broken_files
 from .spec import SceneError
 
 
@@ -76,10 +76,8 @@ def shrinkage_test(ctx):
             result = run.run()
         except FractureError as error:
             raise SceneError(f"outputs shrinkage: {error}") from error
-    frames.append(fractureview.damage_frame(run.atoms, run.damage_n()))
     count, spacing = run.final_pattern()
-    arrays = history_arrays(result.rows)
-    arrays["kind"] = np.array([KINDS.index(k) for k in arrays["kind"]], np.int64)  # numbers for ase.db
+    arrays = db_history(result.rows)
     record = dict(front_x=result.front_x.tolist(), crack_counts=result.counts.tolist(),
                   breaks_x=result.breaks_x.tolist(), tension=result.tension.tolist())
     metrics = dict(status=result.status, reason=result.reason, breaks=result.breaks,
@@ -96,9 +94,7 @@ def shrinkage_test(ctx):
     fractureview.plot_crack(pattern_png, run.reference_n3, table.pairs_p2, result.broken_p, title, ctx.overwrite,
                             xlabel="x (Å, the front moves along +x)")
     _plot_counts(counts_png, result, title, ctx.overwrite)
-    write_frames(damage_path, frames, "extxyz", ctx.overwrite)
-    fractureview.write_broken_vtp(vtp_path, run.atoms, table, result.broken_p, ctx.overwrite)
-    fractureview.write_broken_lammps(data_path, dump_path, run.atoms, table, result.broken_p, ctx.overwrite)
+    write_broken_files(ctx, run, table, result.broken_p, frames, damage_path, vtp_path, data_path, dump_path)
     metrics.update(files=list(ctx.paths["shrinkage"]), frames=len(frames), **record,
                    history={k: v.tolist() for k, v in arrays.items()}, threshold_p=strengths.threshold_p.tolist())
     return metrics
